@@ -1,0 +1,81 @@
+"""Run the benchmark sections and write ``bench.json`` and ``bench.md``.
+
+Usage: ``python scripts/bench.py --out out/bench [--only corners,mean_value]``.
+Sections are the modules of ``scripts/benchmarks`` listed in ``SECTIONS``; a
+section whose stage does not exist yet is skipped with a note.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import importlib
+import json
+import pathlib
+import sys
+import time
+import traceback
+
+REPO = pathlib.Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "scripts"))
+
+from benchmarks.common import BenchContext, machine_description  # noqa: E402
+
+#: Pipeline order; each name is a module in scripts/benchmarks/.
+SECTIONS = [
+    "capture",
+    "silhouette",
+    "corners",
+    "segmentation",
+    "mean_value",
+    "reshaping",
+    "texture",
+    "skeleton",
+]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=pathlib.Path, default=REPO / "out" / "bench")
+    parser.add_argument("--only", default="", help="comma-separated section names")
+    args = parser.parse_args(argv)
+    wanted = [s for s in args.only.split(",") if s] or SECTIONS
+    unknown = sorted(set(wanted) - set(SECTIONS))
+    if unknown:
+        parser.error(f"unknown section(s) {unknown}; expected some of {SECTIONS}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    ctx = BenchContext(out_dir=args.out, repo_root=REPO)
+
+    report: dict = {"machine": machine_description(),
+                    "date": datetime.datetime.now().isoformat(timespec="seconds"),
+                    "sections": {}}
+    md = [f"# HumanModel benchmark\n\n{report['date']} on {report['machine']}\n"]
+    failed = False
+    for name in wanted:
+        if importlib.util.find_spec(f"benchmarks.{name}") is None:
+            md.append(f"\n## {name}\n\nnot built yet\n")
+            continue
+        print(f"[bench] {name} ...", flush=True)
+        t0 = time.perf_counter()
+        try:
+            section = importlib.import_module(f"benchmarks.{name}").run(ctx)
+        except Exception:  # a broken section is reported, the others still run
+            failed = True
+            tb = traceback.format_exc()
+            print(tb, file=sys.stderr)
+            report["sections"][name] = {"error": tb.splitlines()[-1]}
+            md.append(f"\n## {name}\n\nFAILED: `{tb.splitlines()[-1]}`\n")
+            continue
+        section.rows["section_seconds"] = time.perf_counter() - t0
+        report["sections"][section.name] = section.rows
+        md.append(f"\n## {section.name}\n\n{section.markdown}")
+        print(f"[bench] {name} done in {section.rows['section_seconds']:.1f} s", flush=True)
+
+    (args.out / "bench.json").write_text(json.dumps(report, indent=2, default=float))
+    (args.out / "bench.md").write_text("".join(md))
+    print(f"[bench] wrote {args.out / 'bench.json'} and {args.out / 'bench.md'}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

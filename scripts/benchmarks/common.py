@@ -1,0 +1,83 @@
+"""Shared plumbing for benchmark sections: the context and the section result."""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import pathlib
+import time
+from typing import Any, Callable
+
+#: Seed and size of the fixed benchmark population of simulated participants.
+PARTICIPANT_SEED = 1
+PARTICIPANT_COUNT = 10
+
+
+@dataclasses.dataclass
+class Section:
+    """One benchmark section.
+
+    Attributes
+    ----------
+    name : str
+        Section key in ``bench.json`` (the stage's name).
+    rows : dict
+        JSON-serialisable measured figures.
+    markdown : str
+        Human-readable tables for ``bench.md``.
+    """
+
+    name: str
+    rows: dict[str, Any]
+    markdown: str
+
+
+@dataclasses.dataclass
+class BenchContext:
+    """What sections share: the output folder and lazily built inputs.
+
+    ``participants()`` returns the fixed population of simulated captures once
+    the simulator exists; sections that need it call it and it is built once.
+    """
+
+    out_dir: pathlib.Path
+    repo_root: pathlib.Path
+    _cache: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def cached(self, key: str, build: Callable[[], Any]) -> Any:
+        """Build a shared input once per run (e.g. the participants)."""
+        if key not in self._cache:
+            self._cache[key] = build()
+        return self._cache[key]
+
+
+def timed(fn: Callable[..., Any], *args: Any, repeat: int = 1, **kwargs: Any) -> tuple[Any, float]:
+    """Call ``fn`` ``repeat`` times; return the last result and the median seconds."""
+    times = []
+    result = None
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        result = fn(*args, **kwargs)
+        times.append(time.perf_counter() - t0)
+    times.sort()
+    return result, times[len(times) // 2]
+
+
+def md_table(header: list[str], rows: list[list[Any]], floatfmt: str = "{:.4g}") -> str:
+    """Render a markdown table; floats are formatted with ``floatfmt``."""
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return floatfmt.format(v)
+        return str(v)
+
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+@functools.lru_cache(maxsize=1)
+def machine_description() -> str:
+    """A one-line description of this machine for the report header."""
+    import os
+    import platform
+
+    return f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
