@@ -22,11 +22,11 @@ $(BENCH_STAMP): scripts/requirements-bench.txt $(DEV_STAMP)
 
 ## Run the whole test suite (pure core and Blender layer through the bpy wheel).
 test: $(DEV_STAMP)
-	$(VPY) -m pytest -q tests
+	$(VPY) -m pytest -q --import-mode=importlib tests
 
 ## Only the pure core tests (they block bpy imports themselves).
 test-core: $(DEV_STAMP)
-	$(VPY) -m pytest -q tests/core
+	$(VPY) -m pytest -q --import-mode=importlib tests/core
 
 ## Run the main job on the committed sample capture into out/demo/.
 demo: $(DEV_STAMP)
