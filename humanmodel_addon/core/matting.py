@@ -1,0 +1,340 @@
+"""Global sampling matting with a depth cost (dissertation §3.3; He et al., CVPR 2011).
+
+Every unknown pixel of the trimap looks for the pair of one foreground and one
+background *boundary sample* (known pixels touching the unknown band) that best
+explains its color. A pair ``(F^i, B^j)`` gives an alpha (eq. 3.1) and a cost
+(eq. 3.5) made of the color fit (eq. 3.2), the spatial distance of each sample
+relative to the nearest one (eq. 3.3) and the depth agreement (eq. 3.4).
+
+The samples are sorted by intensity, so pairs form the ``n_F x n_B`` *FB
+search space*. SampleMatch (§3.3.2) starts every pixel at its spatially closest
+F and B samples, then alternates propagation (take a first-order neighbour's
+pair if it is cheaper here) and random search (eq. 3.6, ``beta = 0.5``, window
+from the size of the search space down to 1). Both steps run over all unknown
+pixels at once as array operations: propagation reads the neighbours' pairs
+through a precomputed neighbour index, one direction at a time, so a pair
+travels up to four pixels per iteration.
+
+Units
+-----
+Colours are RGB in 0..1, so ``eps_c`` (eq. 3.2) is in 0..sqrt(3) and is about
+0.01-0.05 for a good pair on camera noise. ``eps_s`` (eq. 3.3) is unitless,
+``>= 1``, 1 for the nearest sample. Depth is in metres, so ``eps_d`` (eq. 3.4)
+is 0 when the unknown pixel sits at the depth of either sample and about the
+person-to-background gap (0.5-2 m) when it sits at neither; a pixel without a
+registered depth (or a sample without one) contributes no depth cost.
+
+Default weights (eq. 3.5, ``w_c + 2 w_s + w_d = 1``)
+-----------------------------------------------------
+``w_c = 0.94, w_s = 0.02, w_d = 0.02``. He et al. weigh color against the
+spatial terms with colours in 0..255 and a unit spatial weight, i.e. one
+spatial unit is worth 1/255 of the colour range; in 0..1 colours with
+``w_c = 0.94, w_s = 0.02`` a spatial unit is worth 0.021 (about 5/255): a pair
+whose sample is twice as far as the nearest one must explain the colour about
+5 grey levels better to win, which keeps far samples out of a textured
+background without pinning every pixel to its nearest pair. ``w_d = 0.02``
+makes a 1 m depth disagreement cost as much as one spatial unit, a weak
+tie-breaker: the registered depth is the very thing that is misaligned near
+the contour, so it must not override the colours.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from scipy import ndimage
+
+from .errors import HumanModelError
+from .trimap import UNKNOWN, boundary_samples
+
+#: First-order neighbourhood (dy, dx) used by propagation.
+_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1))
+
+
+def estimate_alpha(color_i: np.ndarray, color_f: np.ndarray, color_b: np.ndarray) -> np.ndarray:
+    """Alpha of a pixel explained by a foreground/background color pair (eq. 3.1), clamped to [0, 1].
+
+    Parameters
+    ----------
+    color_i, color_f, color_b : (..., 3) float
+        RGB colours of the unknown pixel, the foreground and the background
+        sample (any consistent units).
+
+    Returns
+    -------
+    (...) float
+        ``(C_I - C_B) . (C_F - C_B) / |C_F - C_B|^2`` clamped to [0, 1]; a pair
+        of identical colours (zero denominator) gives 0.
+    """
+    d = color_f - color_b
+    den = (d * d).sum(axis=-1)
+    num = ((color_i - color_b) * d).sum(axis=-1)
+    alpha = num / np.maximum(den, 1e-12)
+    return np.clip(alpha, 0.0, 1.0)
+
+
+def color_cost(color_i: np.ndarray, color_f: np.ndarray, color_b: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """Color cost of a pair (eq. 3.2): ``|C_I - (alpha C_F + (1 - alpha) C_B)|`` (Euclidean norm over RGB)."""
+    a = alpha[..., None]
+    r = color_i - (a * color_f + (1.0 - a) * color_b)
+    return np.sqrt((r * r).sum(axis=-1))
+
+
+def spatial_cost(x_sample: np.ndarray, x_pixel: np.ndarray, nearest: np.ndarray) -> np.ndarray:
+    """Spatial cost of a sample (eq. 3.3): ``|X_S - X_I| / M`` with ``M`` the nearest sample's distance.
+
+    Parameters
+    ----------
+    x_sample, x_pixel : (..., 2) float
+        ``(x, y)`` pixels.
+    nearest : (...) float
+        ``M_F`` (or ``M_B``): distance from the pixel to the nearest sample, > 0.
+    """
+    d = x_sample - x_pixel
+    return np.sqrt((d * d).sum(axis=-1)) / nearest
+
+
+def depth_cost(depth_i: np.ndarray, depth_f: np.ndarray, depth_b: np.ndarray) -> np.ndarray:
+    """Depth cost of a pair (eq. 3.4): ``min(|D_F - D_I|, |D_B - D_I|)``; NaN depths contribute 0."""
+    with np.errstate(invalid="ignore"):
+        c = np.fmin(np.abs(depth_f - depth_i), np.abs(depth_b - depth_i))
+    return np.nan_to_num(c, nan=0.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class MattingResult:
+    """Output of :func:`global_sampling_matting`.
+
+    Attributes
+    ----------
+    alpha : (H, W) float32
+        0..1; 1 on known foreground, 0 on known background.
+    cost : (H, W) float32
+        Eq. 3.5 cost of the chosen pair on unknown pixels, NaN elsewhere.
+    fg_xy, bg_xy : (N, 2) int64
+        ``(x, y)`` of the chosen foreground / background sample per unknown
+        pixel, in the order of ``unknown_xy``.
+    unknown_xy : (N, 2) int64
+        ``(x, y)`` of the unknown pixels (row-major order).
+    n_fg, n_bg : int
+        Number of foreground / background boundary samples.
+    """
+
+    alpha: np.ndarray
+    cost: np.ndarray
+    fg_xy: np.ndarray
+    bg_xy: np.ndarray
+    unknown_xy: np.ndarray
+    n_fg: int
+    n_bg: int
+
+
+class SampleMatchProblem:
+    """The FB search space of one image and trimap, and the eq. 3.5 cost of any pairs in it.
+
+    Parameters
+    ----------
+    color : (H, W, 3) uint8 or float
+        RGB; uint8 is scaled to 0..1, floats are taken as 0..1.
+    trimap : (H, W) uint8
+        0 / 128 / 255.
+    depth : (H, W) float or None
+        Registered depth in metres (NaN = none); None disables eq. 3.4.
+    w_c, w_s, w_d : float
+        Weights of eq. 3.5; ``w_c + 2 w_s + w_d`` must be 1.
+
+    Attributes
+    ----------
+    unknown_yx : (N, 2) int64
+        Unknown pixels (row, column), row-major.
+    fg_yx, bg_yx : (n_F, 2), (n_B, 2) int64
+        Samples (row, column), sorted by intensity (sum of RGB).
+    nearest_fg, nearest_bg : (N,) int64
+        Index of each pixel's spatially closest sample (the initial guess).
+    """
+
+    def __init__(self, color: np.ndarray, trimap: np.ndarray, depth: np.ndarray | None, *,
+                 w_c: float, w_s: float, w_d: float):
+        if abs(w_c + 2.0 * w_s + w_d - 1.0) > 1e-6:
+            raise HumanModelError(f"matting weights must satisfy w_c + 2 w_s + w_d = 1 (eq. 3.5); "
+                                  f"got {w_c} + 2*{w_s} + {w_d} = {w_c + 2 * w_s + w_d}")
+        if min(w_c, w_s, w_d) < 0:
+            raise HumanModelError(f"matting weights must be non-negative, got w_c={w_c}, w_s={w_s}, w_d={w_d}")
+        if color.shape[:2] != trimap.shape:
+            raise HumanModelError(f"color {color.shape[:2]} and trimap {trimap.shape} sizes differ")
+        img = color.astype(np.float32)
+        if color.dtype == np.uint8:
+            img /= 255.0
+        self.w_c, self.w_s, self.w_d = np.float32(w_c), np.float32(w_s), np.float32(w_d)
+        fg, bg = boundary_samples(trimap)
+        unknown = trimap == UNKNOWN
+        self.shape = trimap.shape
+        self.unknown_yx = np.argwhere(unknown)
+        self.fg_yx = self._sorted_samples(fg, img)
+        self.bg_yx = self._sorted_samples(bg, img)
+        uy, ux = self.unknown_yx.T
+        self.ci = img[uy, ux]
+        self.xi = np.stack([ux, uy], axis=1).astype(np.float32)
+        self.cf = img[self.fg_yx[:, 0], self.fg_yx[:, 1]]
+        self.cb = img[self.bg_yx[:, 0], self.bg_yx[:, 1]]
+        self.xf = self.fg_yx[:, ::-1].astype(np.float32)
+        self.xb = self.bg_yx[:, ::-1].astype(np.float32)
+        self.use_depth = depth is not None and w_d > 0
+        if self.use_depth:
+            d = np.asarray(depth, dtype=np.float32)
+            self.di = d[uy, ux]
+            self.df = d[self.fg_yx[:, 0], self.fg_yx[:, 1]]
+            self.db = d[self.bg_yx[:, 0], self.bg_yx[:, 1]]
+        # M_F, M_B of eq. 3.3 and the spatially closest samples (initial guess)
+        self.mf, self.nearest_fg = self._nearest(fg, self.fg_yx)
+        self.mb, self.nearest_bg = self._nearest(bg, self.bg_yx)
+
+    @staticmethod
+    def _sorted_samples(sel: np.ndarray, img: np.ndarray) -> np.ndarray:
+        yx = np.argwhere(sel)
+        intensity = img[yx[:, 0], yx[:, 1]].sum(axis=1)
+        return yx[np.argsort(intensity, kind="stable")]
+
+    def _nearest(self, sel: np.ndarray, yx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        dist, (iy, ix) = ndimage.distance_transform_edt(~sel, return_indices=True)
+        lookup = np.full(self.shape, -1, dtype=np.int64)
+        lookup[yx[:, 0], yx[:, 1]] = np.arange(len(yx))
+        uy, ux = self.unknown_yx.T
+        return np.maximum(dist[uy, ux], 1.0).astype(np.float32), lookup[iy[uy, ux], ix[uy, ux]]
+
+    @property
+    def n_pixels(self) -> int:
+        return len(self.unknown_yx)
+
+    def cost(self, p, fi: np.ndarray, bj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Eq. 3.5 cost and eq. 3.1 alpha of pairs ``(fi, bj)`` at unknown pixels ``p``.
+
+        Parameters
+        ----------
+        p : index array or slice into the unknown pixels
+        fi, bj : int arrays
+            Sample indices (into the sorted sets), broadcastable to ``p``'s length.
+
+        Returns
+        -------
+        cost, alpha : float32 arrays
+        """
+        ci, cf, cb = self.ci[p], self.cf[fi], self.cb[bj]
+        alpha = estimate_alpha(ci, cf, cb)  # eq. 3.1
+        c = self.w_c * color_cost(ci, cf, cb, alpha)  # eq. 3.2
+        xi = self.xi[p]
+        c += self.w_s * spatial_cost(self.xf[fi], xi, self.mf[p])  # eq. 3.3, F
+        c += self.w_s * spatial_cost(self.xb[bj], xi, self.mb[p])  # eq. 3.3, B
+        if self.use_depth:
+            c += self.w_d * depth_cost(self.di[p], self.df[fi], self.db[bj])  # eq. 3.4
+        return c, alpha
+
+    def neighbours(self) -> list[np.ndarray]:
+        """Per first-order direction, the index of each unknown pixel's neighbour (-1 if not unknown)."""
+        H, W = self.shape
+        grid = np.full((H + 2, W + 2), -1, dtype=np.int64)
+        uy, ux = self.unknown_yx.T
+        grid[uy + 1, ux + 1] = np.arange(self.n_pixels)
+        return [grid[uy + 1 + dy, ux + 1 + dx] for dy, dx in _NEIGHBOURS]
+
+
+def sample_match(problem: SampleMatchProblem, *, iterations: int = 10, beta: float = 0.5,
+                 seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Search the FB space for each unknown pixel's cheapest pair (§3.3.2).
+
+    Parameters
+    ----------
+    problem : SampleMatchProblem
+    iterations : int
+        Rounds of propagation + random search.
+    beta : float
+        Window decay of eq. 3.6 (0.5).
+    seed : int
+        Seed of ``np.random.default_rng``; the result is a function of the
+        inputs and the seed.
+
+    Returns
+    -------
+    fi, bj : (N,) int64
+        Chosen sample indices.
+    cost, alpha : (N,) float32
+    """
+    if not 0.0 < beta < 1.0:
+        raise HumanModelError(f"random search beta must be in (0, 1), got {beta}")
+    rng = np.random.default_rng(seed)
+    n_f, n_b = len(problem.fg_yx), len(problem.bg_yx)
+    fi = problem.nearest_fg.copy()
+    bj = problem.nearest_bg.copy()
+    cost, alpha = problem.cost(slice(None), fi, bj)
+    nbrs = problem.neighbours()
+    has = [np.nonzero(n >= 0)[0] for n in nbrs]
+    omega = float(max(n_f, n_b))
+    radii = []
+    k = 0
+    while omega * beta ** k >= 1.0:  # eq. 3.6: until the window radius is below 1
+        radii.append(omega * beta ** k)
+        k += 1
+    hi = np.array([n_f - 1, n_b - 1], dtype=np.float64)
+    N = problem.n_pixels
+
+    def try_pairs(p, cf, cb):
+        c, a = problem.cost(p, cf, cb)
+        better = c < cost[p]
+        q = p[better] if not isinstance(p, slice) else np.nonzero(better)[0]
+        fi[q] = cf[better]
+        bj[q] = cb[better]
+        cost[q] = c[better]
+        alpha[q] = a[better]
+
+    for _ in range(iterations):
+        # propagation: the pixel keeps its own pair unless a first-order neighbour's is cheaper
+        for n, p in zip(nbrs, has):
+            src = n[p]
+            try_pairs(p, fi[src], bj[src])
+        # random search, eq. 3.6: (i_k, j_k) = (i, j) + omega beta^k R_k, R_k ~ U[-1, 1]^2
+        for radius in radii:
+            offs = rng.uniform(-1.0, 1.0, size=(N, 2)) * radius
+            cand_f = np.clip(np.rint(fi + offs[:, 0]), 0, hi[0]).astype(np.int64)
+            cand_b = np.clip(np.rint(bj + offs[:, 1]), 0, hi[1]).astype(np.int64)
+            try_pairs(slice(None), cand_f, cand_b)
+    return fi, bj, cost, alpha
+
+
+def global_sampling_matting(color: np.ndarray, trimap: np.ndarray, depth: np.ndarray | None = None, *,
+                            w_c: float = 0.94, w_s: float = 0.02, w_d: float = 0.02, iterations: int = 10,
+                            beta: float = 0.5, seed: int = 0) -> MattingResult:
+    """Alpha matte of the unknown band by global sampling with a depth cost (§3.3).
+
+    Parameters
+    ----------
+    color : (H, W, 3) uint8
+        RGB image.
+    trimap : (H, W) uint8
+        0 background, 128 unknown, 255 foreground.
+    depth : (H, W) float32 or None
+        Registered depth in metres, NaN where unknown; None = no depth cost.
+    w_c, w_s, w_d : float
+        Eq. 3.5 weights (see the module docstring for the defaults).
+    iterations, beta, seed
+        See :func:`sample_match`.
+
+    Returns
+    -------
+    MattingResult
+
+    Raises
+    ------
+    HumanModelError
+        Bad weights, mismatched sizes, or a trimap without unknown pixels or
+        without a known foreground / background boundary.
+    """
+    problem = SampleMatchProblem(color, trimap, depth, w_c=w_c, w_s=w_s, w_d=w_d)
+    fi, bj, cost, a = sample_match(problem, iterations=iterations, beta=beta, seed=seed)
+    alpha = (trimap > UNKNOWN).astype(np.float32)
+    uy, ux = problem.unknown_yx.T
+    alpha[uy, ux] = a
+    cost_img = np.full(trimap.shape, np.nan, dtype=np.float32)
+    cost_img[uy, ux] = cost
+    return MattingResult(alpha=alpha, cost=cost_img, fg_xy=problem.fg_yx[fi][:, ::-1].copy(),
+                         bg_xy=problem.bg_yx[bj][:, ::-1].copy(), unknown_xy=problem.unknown_yx[:, ::-1].copy(),
+                         n_fg=len(problem.fg_yx), n_bg=len(problem.bg_yx))

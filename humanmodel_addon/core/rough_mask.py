@@ -1,0 +1,375 @@
+"""The rough mask: the body mask mapped from depth to color space and shifted (dissertation §5.2.2.1).
+
+The Kinect's body index lives on the depth image. Each depth pixel is mapped
+into the color image (with the capture's calibration, or with its per-pixel
+``depth_to_color`` map), which gives the person's pixels in color space and a
+*registered depth*: one depth value per color pixel, needed by the depth cost
+of the matting (eq. 3.4).
+
+The mapped mask is "pixel shifted to the right of the image borders"
+(§5.2.2.1). The dissertation corrects it with the column-dependent shift of
+eq. 5.1::
+
+    j_shift = r * (j - j_min + 0.5 * j_diff) / j_diff,    r = 4,
+
+a line through the mean shifts measured at the left-most and right-most
+columns of the person, calibrated once with the participant standing on a
+target. Here that line is *estimated from the capture itself* by default
+(``estimate_shift=True``): the shift of the person's left-facing edges and of
+its right-facing edges is each found as the horizontal offset that puts them on
+the strongest color edges, and the line of eq. 5.1 is drawn through the two.
+With ``estimate_shift=False`` eq. 5.1 is used as printed, with ``r``.
+
+Conventions: images ``[row, column]``; pixels ``(x, y)`` = (column, row),
+origin top-left, y down. Depth in metres in the outputs.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Optional
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from .capture import Capture
+from .errors import HumanModelError
+
+
+@dataclasses.dataclass(frozen=True)
+class RoughMask:
+    """The body mask in color space, before and after the eq. 5.1 shift.
+
+    Attributes
+    ----------
+    mapped : (H, W) bool
+        Body pixels mapped from the depth image (no shift, no cleaning).
+    mask : (H, W) bool
+        The shifted, cleaned rough mask: one person, small islands removed,
+        small holes filled.
+    depth : (H, W) float32
+        Registered depth in metres (shifted like ``mask``); NaN where no depth
+        sample maps.
+    shift_line : tuple of float
+        ``(a, b)``: the shift applied to a pixel at column ``x`` is
+        ``a + b * x`` pixels *to the left* (eq. 5.1 is ``b = r / j_diff``,
+        ``a = r * (0.5 * j_diff - j_min) / j_diff``).
+    shift_left, shift_right : float
+        The shift at the person's left-most and right-most columns (pixels).
+    """
+
+    mapped: np.ndarray
+    mask: np.ndarray
+    depth: np.ndarray
+    shift_line: tuple
+    shift_left: float
+    shift_right: float
+
+
+def map_depth_to_color(capture: Capture) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Color-image coordinates of every depth pixel.
+
+    Parameters
+    ----------
+    capture : Capture
+        Needs ``depth`` and either ``depth_to_color`` or ``calibration``
+        (``depth_to_color`` wins when both are present).
+
+    Returns
+    -------
+    xy : (h, w, 2) float64
+        ``(x, y)`` color pixel of each depth pixel; NaN where unmapped (no
+        depth, or behind the color camera).
+    z : (h, w) float64
+        Depth of each depth pixel in the color camera frame, metres (NaN where
+        unmapped). With a per-pixel map the depth camera's z is used.
+    """
+    depth_m = capture.depth.astype(np.float64) / 1000.0
+    valid = capture.depth > 0
+    h, w = depth_m.shape
+    if capture.depth_to_color is not None:
+        xy = np.asarray(capture.depth_to_color, dtype=np.float64).copy()
+        if xy.shape != (h, w, 2):
+            raise HumanModelError(f"depth_to_color: expected shape {(h, w, 2)}, got {xy.shape}")
+        z = np.where(valid, depth_m, np.nan)
+        xy[~valid] = np.nan
+        return xy, z
+    cal = capture.calibration
+    if cal is None:
+        raise HumanModelError("capture has neither a calibration nor a depth_to_color map; "
+                              "the body mask cannot be mapped into the color image")
+    vs, us = np.nonzero(valid)
+    if any(cal.depth.distortion):
+        pix = np.stack([us, vs], axis=1).astype(np.float64).reshape(-1, 1, 2)
+        norm = cv2.undistortPoints(pix, cal.depth.matrix(), np.asarray(cal.depth.distortion, np.float64))
+        norm = norm.reshape(-1, 2)
+    else:
+        norm = np.stack([(us - cal.depth.cx) / cal.depth.fx, (vs - cal.depth.cy) / cal.depth.fy], axis=1)
+    zd = depth_m[vs, us]
+    pts_d = np.column_stack([norm * zd[:, None], zd])
+    pts_c = pts_d @ np.asarray(cal.rotation, np.float64).T + np.asarray(cal.translation, np.float64)
+    in_front = pts_c[:, 2] > 1e-6
+    front = pts_c[in_front]
+    if any(cal.color.distortion):
+        proj, _ = cv2.projectPoints(front.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
+                                    cal.color.matrix(), np.asarray(cal.color.distortion, np.float64))
+    else:
+        proj = np.stack([front[:, 0] / front[:, 2] * cal.color.fx + cal.color.cx,
+                         front[:, 1] / front[:, 2] * cal.color.fy + cal.color.cy], axis=1)
+    xy = np.full((h, w, 2), np.nan)
+    z = np.full((h, w), np.nan)
+    xy[vs[in_front], us[in_front]] = proj.reshape(-1, 2)
+    z[vs[in_front], us[in_front]] = pts_c[in_front, 2]
+    return xy, z
+
+
+def splat_to_color(xy: np.ndarray, z: np.ndarray, body: np.ndarray, color_shape: tuple,
+                   *, fill_radius: float) -> tuple[np.ndarray, np.ndarray, int]:
+    """Forward-map depth samples onto the color grid, z-buffered, gaps filled.
+
+    Parameters
+    ----------
+    xy : (h, w, 2) float64
+        Color coordinates per depth pixel (NaN = unmapped).
+    z : (h, w) float64
+        Depth per depth pixel, metres.
+    body : (h, w) bool
+        Body index over the depth image.
+    color_shape : (H, W)
+    fill_radius : float
+        Empty color pixels take the label and depth of the nearest splatted
+        pixel within this many pixels (covers the gaps a lower-resolution or
+        magnified depth image leaves).
+
+    Returns
+    -------
+    mask : (H, W) bool
+        Body pixels in color space.
+    depth : (H, W) float32
+        Registered depth, metres; NaN where nothing maps.
+    outside : int
+        Number of body samples that fell outside the color image.
+    """
+    H, W = color_shape
+    ok = np.isfinite(xy[..., 0]) & np.isfinite(z)
+    px = np.rint(xy[..., 0][ok]).astype(np.int64)
+    py = np.rint(xy[..., 1][ok]).astype(np.int64)
+    zz = z[ok]
+    bb = body[ok]
+    inside = (px >= 0) & (px < W) & (py >= 0) & (py < H)
+    outside = int(np.count_nonzero(bb & ~inside))
+    px, py, zz, bb = px[inside], py[inside], zz[inside], bb[inside]
+    flat = py * W + px
+    zbuf = np.full(H * W, np.inf)
+    np.minimum.at(zbuf, flat, zz)
+    label = np.zeros(H * W, dtype=bool)
+    label[flat[bb]] = True
+    filled = np.isfinite(zbuf)
+    zbuf = zbuf.reshape(H, W)
+    label = label.reshape(H, W)
+    filled = filled.reshape(H, W)
+    if not filled.any():
+        return np.zeros((H, W), bool), np.full((H, W), np.nan, np.float32), outside
+    dist, (iy, ix) = ndimage.distance_transform_edt(~filled, return_indices=True)
+    near = dist <= fill_radius
+    mask = np.where(near, label[iy, ix], False)
+    depth = np.where(near, zbuf[iy, ix], np.nan).astype(np.float32)
+    return mask, depth, outside
+
+
+def clean_person(mask: np.ndarray, *, second_person_fraction: float, max_hole_fraction: float) -> np.ndarray:
+    """Keep the one person: drop small islands, fill small holes, refuse a second person.
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+    second_person_fraction : float
+        A second 8-connected component at least this fraction of the largest
+        one's area is taken as a second person; smaller ones are islands
+        (depth noise) and are dropped.
+    max_hole_fraction : float
+        Holes (background components not connected to the image border) smaller
+        than this fraction of the person's area are filled; larger ones (an arm
+        on the hip) stay background.
+
+    Returns
+    -------
+    (H, W) bool
+
+    Raises
+    ------
+    HumanModelError
+        No body pixels, or more than one person.
+    """
+    if not mask.any():
+        raise HumanModelError("no person in the body mask: expected body-index pixels that map into the color image")
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    order = np.argsort(areas)[::-1]
+    largest = order[0] + 1
+    if len(order) > 1 and areas[order[1]] >= second_person_fraction * areas[order[0]]:
+        raise HumanModelError(
+            f"more than one person in the body mask: components of {areas[order[0]]} and {areas[order[1]]} pixels; "
+            "expected one tracked person")
+    person = lab == largest
+    back = ~person
+    nb, blab, bstats, _ = cv2.connectedComponentsWithStats(back.astype(np.uint8), connectivity=4)
+    border = np.unique(np.concatenate([blab[0], blab[-1], blab[:, 0], blab[:, -1]]))
+    hole_ok = np.zeros(nb, dtype=bool)
+    hole_ok[1:] = bstats[1:, cv2.CC_STAT_AREA] < max_hole_fraction * person.sum()
+    hole_ok[border] = False
+    return person | hole_ok[blab]
+
+
+def edge_strength(color: np.ndarray, *, sigma: float = 1.0) -> np.ndarray:
+    """Color gradient magnitude, (H, W) float32, on a Gaussian-blurred image (colours 0..1)."""
+    img = cv2.GaussianBlur(color.astype(np.float32) / 255.0, (0, 0), sigma)
+    gx = cv2.Sobel(img, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=3)
+    return np.sqrt((gx * gx + gy * gy).sum(axis=2))
+
+
+def estimate_side_shifts(mask: np.ndarray, color: np.ndarray, *, max_shift: float,
+                         step: float) -> tuple[float, float, float, float]:
+    """Leftward shift of the person's left-most and right-most parts that best fits the color edges.
+
+    The dissertation measured the mean shift of the pixels near the person's
+    left-most and right-most columns on a standing target and drew eq. 5.1's
+    line through the two. Here the reference is the capture's own color
+    edges: the horizontal edge pixels of the mask (a mask pixel whose left or
+    right neighbour is outside) in the left third and the right third of the
+    person's column range are each shifted by candidate offsets ``s``; the
+    score of ``s`` is the mean color edge strength at the shifted boundaries
+    (half a pixel outside each edge pixel), and the best ``s`` per third, with
+    parabolic refinement, is returned.
+
+    Returns
+    -------
+    shift_l, x_l, shift_r, x_r : float
+        Best shift (pixels to the left) and mean column of the edges, for the
+        left and the right third.
+    """
+    g = edge_strength(color)
+    W = mask.shape[1]
+    pad = np.pad(mask, ((0, 0), (1, 1)))
+    left_edge = mask & ~pad[:, :-2]
+    right_edge = mask & ~pad[:, 2:]
+    ly, lx = np.nonzero(left_edge)
+    ry, rx = np.nonzero(right_edge)
+    ys = np.concatenate([ly, ry])
+    xs = np.concatenate([lx, rx])
+    xb = np.concatenate([lx - 0.5, rx + 0.5])  # the boundary between the edge pixel and the outside one
+    cols = np.nonzero(mask.any(axis=0))[0]
+    j_min, j_max = cols[0], cols[-1]
+    third = (j_max - j_min) / 3.0
+    shifts = np.arange(-max_shift, max_shift + 1e-9, step)
+    out = []
+    for sel in (xs < j_min + third, xs > j_max - third):
+        if not sel.any():
+            out += [0.0, float(j_min if not out else j_max)]
+            continue
+        cand = xb[sel][None, :] - shifts[:, None]
+        c0 = np.clip(np.floor(cand).astype(np.int64), 0, W - 1)
+        c1 = np.clip(c0 + 1, 0, W - 1)
+        yy = ys[sel][None, :]
+        score = (g[yy, c0] + g[yy, c1]).mean(axis=1)
+        best = int(np.argmax(score))
+        s = shifts[best]
+        if 0 < best < len(shifts) - 1:
+            y0, y1, y2 = score[best - 1], score[best], score[best + 1]
+            den = y0 - 2 * y1 + y2
+            if den < 0:
+                s = s + 0.5 * step * (y0 - y2) / den
+        out += [float(s), float(xs[sel].mean())]
+    return out[0], out[1], out[2], out[3]
+
+
+def shift_columns(image: np.ndarray, a: float, b: float, fill) -> np.ndarray:
+    """Move every pixel at column ``x`` to ``x - (a + b * x)`` (nearest pixel), by inverse lookup."""
+    W = image.shape[1]
+    xo = np.arange(W, dtype=np.float64)
+    # x' = x - a - b x  =>  x = (x' + a) / (1 - b)
+    src = np.rint((xo + a) / (1.0 - b)).astype(np.int64)
+    ok = (src >= 0) & (src < W)
+    out = np.empty_like(image)
+    out[:, ok] = image[:, src[ok]]
+    out[:, ~ok] = fill
+    return out
+
+
+def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True, max_shift: float = 10.0,
+               shift_step: float = 0.5, second_person_fraction: float = 0.2, max_hole_fraction: float = 0.02,
+               fill_radius: Optional[float] = None) -> RoughMask:
+    """Map the body mask into the color image and apply the rough contour shift (eq. 5.1).
+
+    Parameters
+    ----------
+    capture : Capture
+        Needs ``color``, ``depth``, ``body_index`` and ``calibration`` or
+        ``depth_to_color``.
+    r : float
+        Eq. 5.1's shift scale in pixels (4 in the dissertation); used when
+        ``estimate_shift`` is False.
+    estimate_shift : bool
+        Estimate the shift line from the capture (see the module docstring)
+        instead of using eq. 5.1 with ``r``.
+    max_shift, shift_step : float
+        Search range (±pixels) and step of the estimated side shifts.
+    second_person_fraction, max_hole_fraction : float
+        See :func:`clean_person`.
+    fill_radius : float or None
+        See :func:`splat_to_color`; None = from the color/depth size ratio.
+
+    Returns
+    -------
+    RoughMask
+
+    Raises
+    ------
+    HumanModelError
+        No body index, no person, a person leaving or touching the image
+        border, or more than one person.
+    """
+    if capture.body_index is None:
+        raise HumanModelError("no person in the body mask: the capture has no body index")
+    body = np.asarray(capture.body_index, dtype=bool)
+    if body.shape != capture.depth.shape:
+        raise HumanModelError(f"body_index shape {body.shape} differs from the depth image's {capture.depth.shape}")
+    if not (body & (capture.depth > 0)).any():
+        raise HumanModelError("no person in the body mask: no body-index pixel has depth")
+    H, W = capture.color.shape[:2]
+    h, w = body.shape
+    if fill_radius is None:
+        fill_radius = 1.5 * max(1.0, W / w, H / h)
+    xy, z = map_depth_to_color(capture)
+    mapped, depth, outside = splat_to_color(xy, z, body, (H, W), fill_radius=fill_radius)
+    if outside > 0:
+        raise HumanModelError(f"the person touches the image border: {outside} body pixels map outside the "
+                              f"{W}x{H} color image; expected the whole person in view")
+    person0 = clean_person(mapped, second_person_fraction=second_person_fraction,
+                           max_hole_fraction=max_hole_fraction)
+    cols = np.nonzero(person0.any(axis=0))[0]
+    j_min, j_max = float(cols[0]), float(cols[-1])
+    j_diff = max(j_max - j_min, 1.0)
+    if estimate_shift:
+        s_l, x_l, s_r, x_r = estimate_side_shifts(person0, capture.color, max_shift=max_shift, step=shift_step)
+        if x_r - x_l < 1.0:
+            b, a = 0.0, 0.5 * (s_l + s_r)
+        else:
+            b = (s_r - s_l) / (x_r - x_l)
+            a = s_l - b * x_l
+    else:
+        b = r / j_diff  # eq. 5.1
+        a = r * (0.5 * j_diff - j_min) / j_diff
+    if abs(b) >= 0.5:
+        b = 0.0
+    mask = shift_columns(person0, a, b, False)
+    depth_s = shift_columns(depth, a, b, np.nan)
+    ys, xs = np.nonzero(mask)
+    if len(xs) == 0:
+        raise HumanModelError("no person in the body mask after the rough contour shift")
+    if xs.min() <= 0 or ys.min() <= 0 or xs.max() >= W - 1 or ys.max() >= H - 1:
+        raise HumanModelError("the person touches the image border; expected the whole person inside the "
+                              "color image with background around them")
+    return RoughMask(mapped=mapped, mask=mask, depth=depth_s, shift_line=(float(a), float(b)),
+                     shift_left=float(a + b * j_min), shift_right=float(a + b * j_max))
