@@ -165,6 +165,13 @@ class IStrawParams:
         Run curve detection (False gives IStraw-C).
     two_resamplings : bool
         Resample twice, half an interspacing apart, and merge (§4.3.8).
+    merge : {"union", "interleave"}
+        How the two resamplings are merged. "union" (default): the whole
+        corner finder runs on each resampling and the two corner sets are
+        united, a corner seen in both kept once. "interleave": bottom-up on
+        each, top-down once on the interleaved stroke at S/2; its index
+        constants (shift, gaps) then count half-interspacings. On the
+        benchmark strokes "union" scores higher (scripts/benchmarks/corners.py).
     curve : CurveParams
         Curve detection constants.
     """
@@ -185,6 +192,7 @@ class IStrawParams:
     use_timing: bool = True
     curve_detection: bool = True
     two_resamplings: bool = True
+    merge: str = "union"
     curve: CurveParams = CurveParams()
 
 
@@ -319,8 +327,10 @@ def resample(points, spacing: float, *, offset: float = 0.0, timestamps=None) ->
     pts[0] = raw[0]
     rtimes = None
     if times is not None:
+        # The raw point just before (or at) each resampled point, end included.
+        before = np.clip(np.searchsorted(cum, arc, side="right") - 1, 0, raw.shape[0] - 1)
         rtimes = np.zeros(arc.shape[0])
-        rtimes[1:] = times[prior[1:]] - times[prior[:-1]]
+        rtimes[1:] = times[before[1:]] - times[before[:-1]]
     return Resampled(points=pts, arc=arc, prior=prior.astype(np.int64), times=rtimes, spacing=float(spacing))
 
 
@@ -654,10 +664,18 @@ def _shortstraw_resampled(s: _Stroke, p: ShortStrawParams) -> list[int]:
     return _triplet_pass(s, corners, lambda cs, i: p.line_threshold)
 
 
-def _istraw_resampled(s: _Stroke, p: IStrawParams) -> list[int]:
+def _istraw_bottom_up(s: _Stroke, p: IStrawParams) -> list[int]:
     corners = _initial_corners(s, 1, s.n - 2, p.median_factor)
     if p.use_timing:
         corners = _timing_corners(s, corners, p.slow_factor)
+    return corners
+
+
+def _istraw_resampled(s: _Stroke, p: IStrawParams) -> list[int]:
+    return _istraw_top_down(s, _istraw_bottom_up(s, p), p)
+
+
+def _istraw_top_down(s: _Stroke, corners: list[int], p: IStrawParams) -> list[int]:
     corners = _sharp_noise(s, corners, p.sharp_noise_gap)
     corners = _additive_pass(s, corners, p.add_threshold)
     corners = _sharp_noise(s, corners, p.sharp_noise_gap)
@@ -761,10 +779,42 @@ def istraw(points, timestamps=None, *, params: IStrawParams = IStrawParams()) ->
         Bad shape, non-finite values, zero-length stroke, bad timestamps, or
         too few resampled points for the window.
     """
-    offsets = (0.0, 0.5) if params.two_resamplings else (0.0,)
+    if not params.two_resamplings:
+        raw, rs = _prepare(points, timestamps, params.points_per_diagonal, params.window, 0.0)
+        s = _Stroke(rs.points, compute_straws(rs.points, window=params.window, end_straws=True),
+                    rs.times if params.use_timing else None)
+        corners = _istraw_resampled(s, params)
+        return np.asarray(_dedupe(_to_raw(raw, rs, corners)), dtype=np.int64)
+    if params.merge == "union":
+        return _istraw_union(points, timestamps, params)
+    if params.merge != "interleave":
+        raise HumanModelError(f"merge must be 'union' or 'interleave'; got {params.merge!r}")
+    # §4.3.8: two resamplings half an interspacing apart. Reading: their
+    # points interleave into one resampling at S/2 (points at 0, S/2, S, ...).
+    # The bottom-up step (straws, initial corners, timing) runs on each
+    # resampling at S as in ShortStraw; both corner sets are merged on the
+    # interleaved stroke, and the top-down step (collinear tests, adjustment,
+    # curve detection) runs there, which "is not sensitive to the resampling
+    # rate" since it uses ratios and relative angles.
+    raw, rs_a = _prepare(points, timestamps, params.points_per_diagonal, params.window, 0.0)
+    _, rs_b = _prepare(points, timestamps, params.points_per_diagonal, params.window, 0.5)
+    merged = resample(raw, rs_a.spacing / 2, timestamps=_validate_times(timestamps, raw.shape[0]))
+    n = merged.points.shape[0]
+    candidates: set[int] = set()
+    for rs, to_merged in ((rs_a, lambda k: 2 * k), (rs_b, lambda k: max(0, 2 * k - 1))):
+        sub = _Stroke(rs.points, compute_straws(rs.points, window=params.window, end_straws=True),
+                      rs.times if params.use_timing else None)
+        candidates.update(min(n - 1, to_merged(c)) for c in _istraw_bottom_up(sub, params)[1:-1])
+    straws = compute_straws(merged.points, window=2 * params.window, end_straws=True)
+    ms = _Stroke(merged.points, straws, merged.times if params.use_timing else None)
+    corners = [0] + sorted(c for c in candidates if 0 < c < n - 1) + [n - 1]
+    corners = _istraw_top_down(ms, corners, params)
+    return np.asarray(_dedupe(_to_raw(raw, merged, corners)), dtype=np.int64)
+
+
+def _istraw_union(points, timestamps, params: IStrawParams) -> np.ndarray:
     found: list[tuple[float, float, int]] = []  # (arc position, straw / S, raw index)
-    raw = None
-    for off in offsets:
+    for off in (0.0, 0.5):
         raw, rs = _prepare(points, timestamps, params.points_per_diagonal, params.window, off)
         s = _Stroke(rs.points, compute_straws(rs.points, window=params.window, end_straws=True),
                     rs.times if params.use_timing else None)
@@ -773,9 +823,8 @@ def istraw(points, timestamps=None, *, params: IStrawParams = IStrawParams()) ->
         for c, r in zip(corners[1:-1], mapped[1:-1]):
             found.append((float(rs.arc[c]), float(s.straws[c] / rs.spacing), r))
         spacing = rs.spacing
-    # §4.3.8: merge both corner sets. Reading: the same corner seen in both
-    # resamplings lies within a sharp-noise gap of path; of such a pair the
-    # one with the shorter straw (the point nearer the real corner) stays.
+    # Of a corner seen in both resamplings (within a sharp-noise gap of path),
+    # the one with the shorter straw (nearer the real corner) stays.
     found.sort()
     merged: list[tuple[float, float, int]] = []
     for item in found:
