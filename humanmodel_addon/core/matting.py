@@ -173,16 +173,21 @@ class SampleMatchProblem:
         self.fg_yx = self._sorted_samples(fg, img)
         self.bg_yx = self._sorted_samples(bg, img)
         uy, ux = self.unknown_yx.T
-        self.ci = img[uy, ux]
-        self.xi = np.stack([ux, uy], axis=1).astype(np.float32)
-        self.cf = img[self.fg_yx[:, 0], self.fg_yx[:, 1]]
-        self.cb = img[self.bg_yx[:, 0], self.bg_yx[:, 1]]
-        self.xf = self.fg_yx[:, ::-1].astype(np.float32)
-        self.xb = self.bg_yx[:, ::-1].astype(np.float32)
+        # channel-first (structure of arrays) so the per-pair sums over RGB and (x, y) are row adds
+        self.ci = np.ascontiguousarray(img[uy, ux].T)
+        self.xi = np.stack([ux, uy]).astype(np.float32)
+        self.cf = np.ascontiguousarray(img[self.fg_yx[:, 0], self.fg_yx[:, 1]].T)
+        self.cb = np.ascontiguousarray(img[self.bg_yx[:, 0], self.bg_yx[:, 1]].T)
+        self.xf = np.ascontiguousarray(self.fg_yx[:, ::-1].T.astype(np.float32))
+        self.xb = np.ascontiguousarray(self.bg_yx[:, ::-1].T.astype(np.float32))
         self.use_depth = depth is not None and w_d > 0
         if self.use_depth:
             d = np.asarray(depth, dtype=np.float32)
+            # a missing depth (NaN) anywhere in eq. 3.4 makes the term 0: encode it as an infinite
+            # distance for a sample and as "no term" for the pixel
             self.di = d[uy, ux]
+            self.di_ok = np.isfinite(self.di)
+            self.di = np.where(self.di_ok, self.di, 0.0).astype(np.float32)
             self.df = d[self.fg_yx[:, 0], self.fg_yx[:, 1]]
             self.db = d[self.bg_yx[:, 0], self.bg_yx[:, 1]]
         # M_F, M_B of eq. 3.3 and the spatially closest samples (initial guess)
@@ -219,14 +224,24 @@ class SampleMatchProblem:
         -------
         cost, alpha : float32 arrays
         """
-        ci, cf, cb = self.ci[p], self.cf[fi], self.cb[bj]
-        alpha = estimate_alpha(ci, cf, cb)  # eq. 3.1
-        c = self.w_c * color_cost(ci, cf, cb, alpha)  # eq. 3.2
-        xi = self.xi[p]
-        c += self.w_s * spatial_cost(self.xf[fi], xi, self.mf[p])  # eq. 3.3, F
-        c += self.w_s * spatial_cost(self.xb[bj], xi, self.mb[p])  # eq. 3.3, B
+        ci, cf, cb = self.ci[:, p], self.cf[:, fi], self.cb[:, bj]
+        fb = cf - cb
+        ib = ci - cb
+        den = (fb * fb).sum(axis=0)
+        alpha = np.clip((ib * fb).sum(axis=0) / np.maximum(den, np.float32(1e-12)), 0.0, 1.0)  # eq. 3.1
+        res = ib - alpha * fb  # C_I - (alpha C_F + (1 - alpha) C_B)
+        c = self.w_c * np.sqrt((res * res).sum(axis=0))  # eq. 3.2
+        xi = self.xi[:, p]
+        df = self.xf[:, fi] - xi
+        db = self.xb[:, bj] - xi
+        c += self.w_s * (np.sqrt((df * df).sum(axis=0)) / self.mf[p])  # eq. 3.3, F
+        c += self.w_s * (np.sqrt((db * db).sum(axis=0)) / self.mb[p])  # eq. 3.3, B
         if self.use_depth:
-            c += self.w_d * depth_cost(self.di[p], self.df[fi], self.db[bj])  # eq. 3.4
+            di = self.di[p]
+            with np.errstate(invalid="ignore"):
+                e = np.fmin(np.abs(self.df[fi] - di), np.abs(self.db[bj] - di))  # eq. 3.4
+            e = np.where(self.di_ok[p] & np.isfinite(e), e, np.float32(0.0))
+            c += self.w_d * e
         return c, alpha
 
     def neighbours(self) -> list[np.ndarray]:
@@ -268,13 +283,14 @@ def sample_match(problem: SampleMatchProblem, *, iterations: int = 10, beta: flo
     cost, alpha = problem.cost(slice(None), fi, bj)
     nbrs = problem.neighbours()
     has = [np.nonzero(n >= 0)[0] for n in nbrs]
-    omega = float(max(n_f, n_b))
+    # omega, the size of the search space, per axis: n_F along the F samples, n_B along the B samples
+    omega = np.array([n_f, n_b], dtype=np.float64)
     radii = []
     k = 0
-    while omega * beta ** k >= 1.0:  # eq. 3.6: until the window radius is below 1
+    while omega.max() * beta ** k >= 1.0:  # eq. 3.6: until the search window radius is below 1
         radii.append(omega * beta ** k)
         k += 1
-    hi = np.array([n_f - 1, n_b - 1], dtype=np.float64)
+    hi = omega - 1.0
     N = problem.n_pixels
 
     def try_pairs(p, cf, cb):
@@ -293,10 +309,13 @@ def sample_match(problem: SampleMatchProblem, *, iterations: int = 10, beta: flo
             try_pairs(p, fi[src], bj[src])
         # random search, eq. 3.6: (i_k, j_k) = (i, j) + omega beta^k R_k, R_k ~ U[-1, 1]^2
         for radius in radii:
-            offs = rng.uniform(-1.0, 1.0, size=(N, 2)) * radius
-            cand_f = np.clip(np.rint(fi + offs[:, 0]), 0, hi[0]).astype(np.int64)
-            cand_b = np.clip(np.rint(bj + offs[:, 1]), 0, hi[1]).astype(np.int64)
-            try_pairs(slice(None), cand_f, cand_b)
+            cand = np.stack([fi, bj], axis=1) + rng.uniform(-1.0, 1.0, size=(N, 2)) * radius
+            cand = np.rint(cand)
+            # reflect at the ends of the sorted sample lists rather than pile trials up on them
+            cand = np.abs(cand)
+            cand = np.where(cand > hi, 2.0 * hi - cand, cand)
+            cand = np.clip(cand, 0.0, hi).astype(np.int64)
+            try_pairs(slice(None), cand[:, 0], cand[:, 1])
     return fi, bj, cost, alpha
 
 

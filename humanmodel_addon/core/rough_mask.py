@@ -353,16 +353,13 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
     j_diff = max(j_max - j_min, 1.0)
     if estimate_shift:
         s_l, x_l, s_r, x_r = estimate_side_shifts(person0, capture.color, max_shift=max_shift, step=shift_step)
-        if x_r - x_l < 1.0:
+        b = (s_r - s_l) / (x_r - x_l) if x_r - x_l >= 1.0 else 0.0
+        a = s_l - b * x_l
+        if abs(b) >= 0.5:  # not a shift line of eq. 5.1's kind (a sliver of a person): one constant shift
             b, a = 0.0, 0.5 * (s_l + s_r)
-        else:
-            b = (s_r - s_l) / (x_r - x_l)
-            a = s_l - b * x_l
     else:
         b = r / j_diff  # eq. 5.1
         a = r * (0.5 * j_diff - j_min) / j_diff
-    if abs(b) >= 0.5:
-        b = 0.0
     mask = shift_columns(person0, a, b, False)
     depth_s = shift_columns(depth, a, b, np.nan)
     ys, xs = np.nonzero(mask)

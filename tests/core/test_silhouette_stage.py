@@ -1,0 +1,135 @@
+"""The silhouette stage end to end on a small synthetic capture: rough mask + eq. 5.1, outputs, failure modes."""
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+
+from humanmodel_addon.core.capture import TRACKED, Calibration, Capture, Intrinsics, Joints
+from humanmodel_addon.core.errors import HumanModelError
+from humanmodel_addon.core.rough_mask import rough_mask
+from humanmodel_addon.core.silhouette import SilhouetteParams, extract_silhouette
+from humanmodel_addon.core.skeleton import JOINT_NAMES
+
+W, H = 160, 120
+F_PX = 120.0
+
+
+def _calibration():
+    intr = Intrinsics(F_PX, F_PX, W / 2, H / 2, W, H)
+    return Calibration(color=intr, depth=intr, rotation=np.eye(3), translation=np.zeros(3))
+
+
+def _draw_person(canvas, cx, scale, value=255):
+    s = scale
+    cv2.circle(canvas, (int(cx), int(20 * s)), int(8 * s), value, -1)
+    cv2.rectangle(canvas, (int(cx - 12 * s), int(28 * s)), (int(cx + 12 * s), int(65 * s)), value, -1)
+    cv2.line(canvas, (int(cx - 11 * s), int(32 * s)), (int(cx - 30 * s), int(60 * s)), value, int(6 * s))
+    cv2.line(canvas, (int(cx + 11 * s), int(32 * s)), (int(cx + 30 * s), int(60 * s)), value, int(6 * s))
+    cv2.line(canvas, (int(cx - 6 * s), int(65 * s)), (int(cx - 12 * s), int(100 * s)), value, int(8 * s))
+    cv2.line(canvas, (int(cx + 6 * s), int(65 * s)), (int(cx + 12 * s), int(100 * s)), value, int(8 * s))
+
+
+def _capture(seed=0, *, people=(80.0,), shift=2, body_override=None, z=2.0):
+    rng = np.random.default_rng(seed)
+    ss = 4
+    canvas = np.zeros((H * ss, W * ss), np.uint8)
+    for cx in people:
+        _draw_person(canvas, cx * ss, ss)
+    alpha = cv2.resize(canvas.astype(np.float32) / 255, (W, H), interpolation=cv2.INTER_AREA)
+    yy, xx = np.mgrid[0:H, 0:W]
+    fg = np.array([200.0, 70.0, 50.0]) + 15 * np.sin(yy / 5.0)[..., None] + rng.normal(0, 4, (H, W, 3))
+    bg = np.array([50.0, 110.0, 170.0]) + 25 * np.cos(xx / 9.0)[..., None] + rng.normal(0, 4, (H, W, 3))
+    color = np.clip(np.rint(alpha[..., None] * fg + (1 - alpha[..., None]) * bg), 0, 255).astype(np.uint8)
+    true = alpha >= 0.5
+    body = np.zeros_like(true)
+    body[:, shift:] = true[:, :W - shift]  # the Kinect's mask lands to the right
+    if body_override is not None:
+        body = body_override
+    depth = np.where(body, z * 1000, 3500).astype(np.uint16)
+    cal = _calibration()
+    head = np.array([(people[0] - W / 2) / F_PX * z, (20 - H / 2) / F_PX * z, z])
+    pos = np.tile(head, (len(JOINT_NAMES), 1))
+    joints = Joints(pos, np.full(len(JOINT_NAMES), TRACKED, np.int8))
+    return Capture(color=color, depth=depth, body_index=body, joints=joints, calibration=cal), alpha
+
+
+def _contour_pixels(mask):
+    cs, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return max(cs, key=cv2.contourArea).reshape(-1, 2).astype(float)
+
+
+def test_silhouette_end_to_end_contour_near_truth_and_deterministic():
+    cap, alpha = _capture()
+    s = extract_silhouette(cap, seed=1)
+    true = _contour_pixels(alpha >= 0.5)
+    d = np.min(np.linalg.norm(s.contour[:, None, :] - true[None, :, :], axis=2), axis=1)
+    assert d.mean() < 0.75
+    # the contour follows the colour edge better than the shifted raw mask
+    raw = _contour_pixels(cap.body_index)
+    d_raw = np.min(np.linalg.norm(raw[:, None, :] - true[None, :, :], axis=2), axis=1)
+    assert d.mean() < d_raw.mean()
+    assert s.trimap.dtype == np.uint8 and set(np.unique(s.trimap)) == {0, 128, 255}
+    assert s.alpha.dtype == np.float32 and s.alpha.shape == (H, W)
+    assert s.contour.shape == s.normals.shape and s.contour.dtype == np.float64
+    assert set(s.timings) == {"rough_mask", "trimap", "matting", "postprocess"}
+    assert abs(s.contour[0, 0] - 80) <= 2 and s.contour[0, 1] == s.contour[:, 1].min()
+    s2 = extract_silhouette(cap, seed=1)
+    np.testing.assert_array_equal(s.alpha, s2.alpha)
+    np.testing.assert_array_equal(s.contour, s2.contour)
+
+
+def test_silhouette_estimated_shift_recovers_a_known_offset():
+    cap, _ = _capture(shift=3)
+    r = rough_mask(cap, estimate_shift=True)
+    assert r.shift_left == pytest.approx(3.0, abs=0.75)
+    assert r.shift_right == pytest.approx(3.0, abs=0.75)
+
+
+def test_silhouette_eq51_shift_with_fixed_r():
+    cap, _ = _capture(shift=0)
+    r = rough_mask(cap, r=4.0, estimate_shift=False)
+    cols = np.nonzero(r.mapped.any(axis=0))[0]
+    new = np.nonzero(r.mask.any(axis=0))[0]
+    # eq. 5.1: shift r/2 at j_min and 3r/2 at j_max, to the left
+    assert r.shift_left == pytest.approx(2.0) and r.shift_right == pytest.approx(6.0)
+    assert new[0] == cols[0] - 2 and new[-1] == cols[-1] - 6
+
+
+def test_silhouette_identity_calibration_and_per_pixel_map_agree():
+    cap, _ = _capture(shift=0)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    cap2 = dataclasses.replace(cap, calibration=None, depth_to_color=np.stack([xx, yy], -1))
+    a = rough_mask(cap, estimate_shift=False, r=0.0)
+    b = rough_mask(cap2, estimate_shift=False, r=0.0)
+    np.testing.assert_array_equal(a.mapped, cap.body_index)
+    np.testing.assert_array_equal(a.mapped, b.mapped)
+    np.testing.assert_allclose(a.depth[cap.body_index], 2.0, atol=1e-6)
+
+
+def test_silhouette_error_no_person():
+    cap, _ = _capture(body_override=np.zeros((H, W), bool))
+    with pytest.raises(HumanModelError, match="no person"):
+        extract_silhouette(cap)
+    with pytest.raises(HumanModelError, match="no person"):
+        extract_silhouette(dataclasses.replace(cap, body_index=None))
+
+
+def test_silhouette_error_person_touching_border():
+    cap, _ = _capture(people=(30.0,))  # the left arm runs off the image
+    with pytest.raises(HumanModelError, match="border"):
+        extract_silhouette(cap)
+
+
+def test_silhouette_error_more_than_one_person():
+    cap, _ = _capture(people=(45.0, 115.0))
+    with pytest.raises(HumanModelError, match="more than one person"):
+        extract_silhouette(cap, params=SilhouetteParams())
+
+
+def test_silhouette_error_trimap_without_known_foreground():
+    thin = np.zeros((H, W), bool)
+    thin[20:100, 78:82] = True  # a person thinner than the trimap window
+    cap, _ = _capture(body_override=thin)
+    with pytest.raises(HumanModelError, match="no known foreground"):
+        extract_silhouette(cap)
