@@ -5,8 +5,9 @@ and 4.20): polylines, polylines with arcs, S-curves and loops with a
 self-intersection. Each stroke is "drawn" by a simulated hand:
 
 * a size (bounding-box diagonal) drawn log-uniformly from 80 to 640 px;
-* hand jitter: a smooth 2-D drift along the path (a few random sinusoids of
-  path length, amplitude ~0.4 % of the size) plus sub-pixel sensor noise;
+* hand jitter: a smooth 2-D drift along the path (three random sinusoids with
+  wavelengths of 0.3–1 path length, amplitude up to 0.4 % of the size) plus
+  sub-pixel sensor noise (0.15 px) while the pen moves;
 * pen speed that ramps up after pen-down, slows near every corner and on tight
   curves, and sometimes pauses at a corner;
 * a tablet clock of 60–200 Hz with timing jitter and dropped samples, so the
@@ -243,7 +244,7 @@ def draw_stroke(pieces: list[np.ndarray], rng: np.random.Generator, *, shape: st
     # Hand jitter: smooth 2-D drift along the path; sensor noise while moving.
     drift = np.zeros_like(pts)
     for _ in range(3):
-        wavelength = rng.uniform(0.15, 0.5) * length
+        wavelength = rng.uniform(0.3, 1.0) * length
         phase = rng.uniform(0, 2 * math.pi, 2)
         amp = jitter * 0.004 * size * rng.uniform(0.5, 1.0)
         drift[:, 0] += amp * np.sin(2 * math.pi * s_at / wavelength + phase[0])
