@@ -1,0 +1,232 @@
+"""The dissertation's evaluation metrics.
+
+- Contour difference *Diff* (§6.3.1, and *Diff_mc* of §6.3.2): the mean, over
+  the pixels of the generated (or model) contour, of the Euclidean distance to
+  the nearest pixel of the real contour. It is one-sided: generated → real.
+- Texture false-positive and false-negative rates (§6.3.3), both divided by
+  ``n_t``, the number of pixels inside the real contour.
+- Alpha-matte SAD and MSE over the trimap's unknown region (technical notes §4.3).
+- Corner-finding accuracy (§4.4.1) lives in :mod:`.evaluation_corners` and is
+  re-exported here when that module is present.
+
+Pixel convention: OpenCV ``(x, y)``, origin top-left, y down; masks are
+``(H, W) bool`` indexed ``[row, column]``.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .errors import HumanModelError
+
+#: Trimap value of the unknown region (0 = background, 255 = foreground).
+TRIMAP_UNKNOWN = 128
+
+#: SAD is reported divided by this, as alphamatting.com and the DIM code do (technical notes §4.3).
+SAD_SCALE = 1000.0
+
+
+def _points(xy, what: str) -> np.ndarray:
+    pts = np.asarray(xy, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise HumanModelError(f"{what}: expected (N, 2) (x, y) pixel coordinates, got shape {pts.shape}")
+    if len(pts) == 0:
+        raise HumanModelError(f"{what}: no contour pixels")
+    if not np.all(np.isfinite(pts)):
+        raise HumanModelError(f"{what}: coordinates must be finite")
+    return pts
+
+
+def _mask(mask, what: str, shape=None) -> np.ndarray:
+    m = np.asarray(mask)
+    if m.ndim != 2 or m.dtype != np.bool_:
+        raise HumanModelError(f"{what}: expected an (H, W) bool mask, got {m.shape} {m.dtype}")
+    if shape is not None and m.shape != shape:
+        raise HumanModelError(f"{what}: shape {m.shape} differs from {shape}")
+    return m
+
+
+def contour_diff(generated_xy, real_xy) -> float:
+    """*Diff* of §6.3.1: mean distance from each generated-contour pixel to the nearest real-contour pixel.
+
+    ``Diff_gc = (1/n) Σ_i d_gc^i`` with ``d_gc^i = min_j ‖p_gc^i − p_rc^j‖``.
+
+    Parameters
+    ----------
+    generated_xy : (N, 2) float or int
+        Generated (or model) contour pixels, ``(x, y)``.
+    real_xy : (M, 2) float or int
+        Real (manually marked) contour pixels, ``(x, y)``.
+
+    Returns
+    -------
+    float
+        Pixels. Not symmetric: swapping the arguments measures the other way.
+    """
+    generated = _points(generated_xy, "generated contour")
+    real = _points(real_xy, "real contour")
+    distances, _ = cKDTree(real).query(generated, k=1)
+    return float(distances.mean())
+
+
+def contour_pixels(mask, *, neighbours: int = 4) -> np.ndarray:
+    """Contour pixels of a region: region pixels with a neighbour outside it.
+
+    Outside the image counts as outside the region, so region pixels on the
+    image border are contour pixels. §6.3.2 extracts the model contour the
+    same way ("non-black pixels that have black neighboring pixels").
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+    neighbours : {4, 8}
+        Which neighbours count.
+
+    Returns
+    -------
+    (K, 2) int64
+        ``(x, y)`` of the contour pixels, in row-major order.
+    """
+    m = _mask(mask, "mask")
+    if neighbours not in (4, 8):
+        raise HumanModelError(f"neighbours must be 4 or 8, got {neighbours!r}")
+    padded = np.pad(m, 1, constant_values=False)
+    H, W = m.shape
+    outside = np.zeros_like(m)
+    steps = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+    if neighbours == 8:
+        steps += [(-1, -1), (-1, 1), (1, -1), (1, 1)]
+    for dy, dx in steps:
+        outside |= ~padded[1 + dy:1 + dy + H, 1 + dx:1 + dx + W]
+    rows, cols = np.nonzero(m & outside)
+    return np.stack([cols, rows], axis=1).astype(np.int64)
+
+
+def contour_diff_masks(generated_mask, real_mask, *, neighbours: int = 4) -> float:
+    """*Diff* between the contours of two regions (see :func:`contour_diff`, :func:`contour_pixels`).
+
+    Parameters
+    ----------
+    generated_mask, real_mask : (H, W) bool
+        Inside of the generated (or rendered model) and real contours.
+    neighbours : {4, 8}
+
+    Returns
+    -------
+    float
+        Pixels.
+    """
+    g = _mask(generated_mask, "generated mask")
+    r = _mask(real_mask, "real mask", g.shape)
+    if not g.any():
+        raise HumanModelError("generated mask is empty: no contour to measure")
+    if not r.any():
+        raise HumanModelError("real mask is empty: no contour to measure against")
+    return contour_diff(contour_pixels(g, neighbours=neighbours), contour_pixels(r, neighbours=neighbours))
+
+
+def texture_false_rates(model_mask, true_mask, *, background_on_model_mask=None, texture_shown_mask=None) -> dict:
+    """Texture false-positive and false-negative rates of §6.3.3.
+
+    With ``n_t`` the number of texture pixels (pixels inside the real contour):
+
+    - false positive rate = background pixels showing on the model / ``n_t``;
+    - false negative rate = texture pixels not showing on the model / ``n_t``;
+    - total false rate = their sum (Table 6.3).
+
+    Both rates share the denominator ``n_t``; the false positive rate is not
+    divided by the number of background pixels.
+
+    By default the model is rendered in the capture's color camera and its
+    texture is the color image at the same pixel, so a model pixel shows
+    background exactly where it lies outside the real contour, and a texture
+    pixel shows exactly where the model covers it. When the texture lookup
+    differs from the rendered position, pass the two masks explicitly.
+
+    Parameters
+    ----------
+    model_mask : (H, W) bool
+        Pixels covered by the rendered model.
+    true_mask : (H, W) bool
+        Pixels inside the real contour (the texture pixels); ``n_t = true_mask.sum()``.
+    background_on_model_mask : (H, W) bool, optional
+        Model pixels whose texture is background; only pixels inside
+        ``model_mask`` count. Default ``model_mask & ~true_mask``.
+    texture_shown_mask : (H, W) bool, optional
+        Color-image pixels whose texture appears on the model. Default
+        ``model_mask``.
+
+    Returns
+    -------
+    dict
+        ``false_positive_rate``, ``false_negative_rate``, ``total_false_rate``
+        (fractions, not percent), ``false_positives``, ``false_negatives``
+        (pixel counts) and ``n_t``.
+    """
+    model = _mask(model_mask, "model mask")
+    true = _mask(true_mask, "true mask", model.shape)
+    n_t = int(true.sum())
+    if n_t == 0:
+        raise HumanModelError("true mask is empty: n_t = 0 texture pixels inside the real contour")
+    if background_on_model_mask is None:
+        background = model & ~true
+    else:
+        background = _mask(background_on_model_mask, "background-on-model mask", model.shape) & model
+    shown = model if texture_shown_mask is None else _mask(texture_shown_mask, "texture-shown mask", model.shape)
+    fp = int(background.sum())
+    fn = int((true & ~shown).sum())
+    return {"false_positive_rate": fp / n_t, "false_negative_rate": fn / n_t, "total_false_rate": (fp + fn) / n_t,
+            "false_positives": fp, "false_negatives": fn, "n_t": n_t}
+
+
+def _alpha01(alpha, what: str) -> np.ndarray:
+    a = np.asarray(alpha)
+    if a.ndim != 2:
+        raise HumanModelError(f"{what}: expected an (H, W) matte, got shape {a.shape}")
+    if a.dtype == np.uint8:
+        return a.astype(np.float64) / 255.0
+    if a.dtype.kind != "f":
+        raise HumanModelError(f"{what}: expected uint8 (0..255) or float (0..1), got {a.dtype}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)) or a.min() < -1e-6 or a.max() > 1 + 1e-6:
+        raise HumanModelError(f"{what}: float alpha must be finite and within [0, 1]")
+    return np.clip(a, 0.0, 1.0)
+
+
+def alpha_errors(alpha, true_alpha, trimap) -> dict:
+    """SAD and MSE of an alpha matte over the trimap's unknown region (technical notes §4.3).
+
+    Parameters
+    ----------
+    alpha, true_alpha : (H, W) float in [0, 1] or uint8 in [0, 255]
+        Estimated and ground-truth mattes (uint8 is divided by 255).
+    trimap : (H, W) uint8
+        0 background, 128 unknown, 255 foreground; only unknown pixels count.
+
+    Returns
+    -------
+    dict
+        ``sad``: Σ |α − α*| / 1000 (alpha in [0, 1], reported in thousands as
+        alphamatting.com does); ``mse``: Σ (α − α*)² / |U| (alpha in [0, 1]);
+        ``n_unknown``: |U|.
+    """
+    a = _alpha01(alpha, "alpha")
+    t = _alpha01(true_alpha, "true alpha")
+    tri = np.asarray(trimap)
+    if t.shape != a.shape or tri.shape != a.shape:
+        raise HumanModelError(f"alpha {a.shape}, true alpha {t.shape} and trimap {tri.shape} must have one shape")
+    unknown = tri == TRIMAP_UNKNOWN
+    n = int(unknown.sum())
+    if n == 0:
+        raise HumanModelError(f"trimap has no unknown pixels (value {TRIMAP_UNKNOWN}): nothing to evaluate")
+    diff = a[unknown] - t[unknown]
+    return {"sad": float(np.abs(diff).sum() / SAD_SCALE), "mse": float((diff ** 2).sum() / n), "n_unknown": n}
+
+
+# Corner-finding accuracy (§4.4.1): correct-corners and all-or-nothing accuracy, written in
+# evaluation_corners.py by the corner-finding stage; re-exported here so every metric has one home.
+try:
+    from .evaluation_corners import *  # noqa: F401,F403  (its __all__: match_corners, corner_accuracy, ...)
+except ModuleNotFoundError as err:  # only a missing module is tolerated, never a broken one
+    if err.name != f"{__package__}.evaluation_corners":
+        raise
