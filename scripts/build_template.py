@@ -48,6 +48,23 @@ def extract_mpfb(wheel: pathlib.Path, dest: pathlib.Path, members=NEEDED) -> pat
     return dest
 
 
+def existing_digest(blend_path: pathlib.Path) -> str | None:
+    """Content digest of the template objects in an existing .blend (None if it holds none)."""
+    import bpy
+
+    from humanmodel_addon.blender import template_io
+
+    with bpy.data.libraries.load(str(blend_path), link=False) as (src, dst):
+        dst.objects = list(src.objects)
+    objs = [o for o in dst.objects if o is not None]
+    bodies = template_io.find_tagged(objs, template_io.ROLE_BODY)
+    rigs = template_io.find_tagged(objs, template_io.ROLE_RIG)
+    digest = template_io.content_digest(bodies[0], rigs[0]) if len(bodies) == 1 and len(rigs) == 1 else None
+    for o in objs:
+        bpy.data.objects.remove(o)
+    return digest
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--anny-wheel", type=pathlib.Path, help="use this anny wheel instead of downloading")
@@ -70,9 +87,16 @@ def main(argv=None) -> int:
           f"{template.n_vertices} vertices, {len(template.face_vertex_counts)} faces, "
           f"{len(template.bone_names)} bones")
 
+    from humanmodel_addon.core.anchors import AnchorParams, cache_key, find_anchors, save_anchors
+
+    anchors = find_anchors(template)
+    anchors_path = args.out / "human_template.anchors.npz"
+    save_anchors(anchors, anchors_path, cache_key(template, AnchorParams()))
+    print(f"[template] {anchors_path.name}: edge anchors per set {list(anchors.counts().values())}")
+
     import bpy
 
-    from humanmodel_addon.blender.template_io import build_template_objects
+    from humanmodel_addon.blender.template_io import build_template_objects, content_digest
 
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
@@ -80,6 +104,11 @@ def main(argv=None) -> int:
     scene.collection.children.link(collection)
     body, rig = build_template_objects(template, collection)
     blend_path = args.out / "human_template.blend"
+    digest = content_digest(body, rig)
+    if blend_path.is_file() and existing_digest(blend_path) == digest:
+        # Blender's files differ in bytes on every save; keep the committed one when nothing changed.
+        print(f"[template] {blend_path.name}: content unchanged, file kept")
+        return 0
     tmp_blend = blend_path.with_name(".human_template.tmp.blend")
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_blend), compress=True, relative_remap=False)
     tmp_blend.replace(blend_path)

@@ -29,10 +29,12 @@ TEMPLATE_FORMAT = 1
 
 #: Where the shipped template lives, relative to the repository/extension root.
 SHIPPED_TEMPLATE = pathlib.Path(__file__).resolve().parents[2] / "templates" / "human_template.npz"
+#: Its precomputed anchors (see core/anchors.py).
+SHIPPED_ANCHORS = SHIPPED_TEMPLATE.with_name("human_template.anchors.npz")
 
 #: Bone groups that the dissertation keeps rigid (end anchors, §5.2.1), by part.
 END_PART_BONES = {
-    "head": ("head", "neck_01"),
+    "head": ("head",),
     "hand_l": ("hand_l",), "hand_r": ("hand_r",),
     "foot_l": ("foot_l", "ball_l"), "foot_r": ("foot_r", "ball_r"),
 }

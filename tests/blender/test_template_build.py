@@ -30,7 +30,8 @@ def test_build_is_deterministic_and_matches_committed(tmp_path, scene):
                        check=True, cwd=REPO, capture_output=True)
         outs.append(out)
     committed = REPO / "templates"
-    npz = [(o / "human_template.npz").read_bytes() for o in (*outs, committed)]
-    assert npz[0] == npz[1] == npz[2], "the .npz must be byte-identical across builds and to the committed one"
+    for name in ("human_template.npz", "human_template.anchors.npz"):
+        data = [(o / name).read_bytes() for o in (*outs, committed)]
+        assert data[0] == data[1] == data[2], f"{name} must be byte-identical across builds and to the committed one"
     digests = {_content(o / "human_template.blend") for o in (*outs, committed)}
     assert len(digests) == 1, "the .blend content must be identical across builds and to the committed one"

@@ -1,0 +1,98 @@
+"""Pinhole cameras and the one transform between template space and a camera facing it.
+
+Template space: metres, Z up, the body facing -Y. Camera space: OpenCV's
+(x right, y down, z forward). A camera in front of the template looks along +Y
+from the -Y side; the person's left (+X) appears on the image's right.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .errors import HumanModelError
+
+#: Rows are the camera axes in template coordinates: x_cam = +X, y_cam = -Z, z_cam = +Y.
+FRONT_VIEW_ROTATION = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+@dataclasses.dataclass(frozen=True)
+class PinholeCamera:
+    """A camera: ``p_cam = rotation @ p + translation``, pixels = K p_cam / z.
+
+    Attributes
+    ----------
+    matrix : (3, 3) float64
+        Intrinsics K.
+    width, height : int
+    rotation : (3, 3) float64
+        World (template) to camera rotation.
+    translation : (3,) float64
+        Metres.
+    """
+
+    matrix: np.ndarray
+    width: int
+    height: int
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    def to_camera(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) world points to camera space."""
+        return np.asarray(points, np.float64) @ self.rotation.T + self.translation
+
+    def project(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project world points: ``(x, y)`` pixels (N, 2) and camera depth z (N,)."""
+        pc = self.to_camera(points)
+        z = pc[:, 2]
+        if np.any(z <= 0):
+            raise HumanModelError("points behind the camera cannot be projected")
+        uv = pc @ self.matrix.T
+        return uv[:, :2] / uv[:, 2:3], z
+
+
+def intrinsics_matrix(fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """The 3x3 camera matrix."""
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def front_camera(vertices: np.ndarray, *, distance: float = 2.5, focal: float = 525.0, width: int = 640,
+                 height: int = 480) -> PinholeCamera:
+    """A camera facing the template from ``distance`` metres, aimed at its bounding-box centre.
+
+    The placement depends only on the mesh's own extent, so moving the mesh
+    moves the camera with it (what the camera sees is translation-invariant).
+    """
+    v = np.asarray(vertices, np.float64)
+    centre = 0.5 * (v.min(axis=0) + v.max(axis=0))
+    eye = centre - np.array([0.0, distance, 0.0])
+    t = -FRONT_VIEW_ROTATION @ eye
+    return PinholeCamera(intrinsics_matrix(focal, focal, (width - 1) / 2, (height - 1) / 2), width, height,
+                         FRONT_VIEW_ROTATION.copy(), t)
+
+
+def depth_points_to_color(points: np.ndarray, calibration) -> tuple[np.ndarray, np.ndarray]:
+    """Project depth-camera-frame points into the color image.
+
+    Parameters
+    ----------
+    points : (N, 3) float64
+        Metres, depth camera frame (OpenCV axes).
+    calibration : capture.Calibration
+
+    Returns
+    -------
+    xy : (N, 2) float64
+        Color pixels ``(x, y)``, with the color camera's lens distortion.
+    z : (N,) float64
+        Depth in the color camera frame, metres.
+    """
+    import cv2
+
+    p = np.asarray(points, np.float64) @ np.asarray(calibration.rotation, np.float64).T
+    p = p + np.asarray(calibration.translation, np.float64)
+    if np.any(p[:, 2] <= 0):
+        raise HumanModelError("a joint lies behind the color camera; expected the person in front of the sensor")
+    xy, _ = cv2.projectPoints(p.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), calibration.color.matrix(),
+                              np.asarray(calibration.color.distortion, np.float64))
+    return xy.reshape(-1, 2), p[:, 2]

@@ -1,0 +1,317 @@
+"""Contour segmentation into eight body-part paths (dissertation §5.3.1).
+
+Three steps: resample the ordered contour at a fixed interval (§5.3.1.1);
+remove the head, hand and foot points and cut the rest into five paths by the
+skeleton (§5.3.1.2); split the three paths that hold an armpit or the crotch at
+that corner with the adapted IStraw (§5.3.1.3), giving eight paths.
+
+Distances in pixels
+-------------------
+The dissertation's constants (3 px interval, 80 px around the head, 50 px
+around hands and feet) hold for its participants at one distance from one
+Kinect. Here they are metric lengths seen at a *reference* distance with a
+*reference* focal length: ``REFERENCE_DEPTH_M`` = 2.5 m (the distance at which
+a standing adult fills the Kinect v1's 43.5° vertical field of view with a
+margin, as in the dissertation's captures) and ``REFERENCE_FOCAL_PX`` = 525 px
+(the Kinect v1 color camera). A capture at depth z with focal length f scales
+every constant by ``(f / 525) * (2.5 / z)``, so the interval stays ≈ 14 mm on
+the body and the head radius ≈ 0.38 m at any distance; at the reference the
+dissertation's pixel values come out unchanged.
+
+Conventions: pixels ``(x, y)``, origin top-left, y down. The contour runs from
+the head toward the image's right first, i.e. down the person's LEFT side
+(a camera facing the person sees their left on the image's right), so the
+paths come in the order of ``PATH_NAMES``.
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Mapping
+
+import numpy as np
+
+from .contour import contour_normals
+from .corners import SingleCornerParams, find_single_corner
+from .errors import HumanModelError
+
+REFERENCE_DEPTH_M = 2.5
+REFERENCE_FOCAL_PX = 525.0
+
+#: The five skeleton paths of §5.3.1.2, in contour order.
+SKELETON_PATHS = ("neck_to_left_wrist", "left_wrist_to_left_ankle", "left_ankle_to_right_ankle",
+                  "right_ankle_to_right_wrist", "right_wrist_to_neck")
+
+#: The eight paths after the corner split of §5.3.1.3, in contour order.
+PATH_NAMES = ("neck_to_left_wrist", "left_wrist_to_left_armpit", "left_armpit_to_left_ankle",
+              "left_ankle_to_crotch", "crotch_to_right_ankle", "right_ankle_to_right_armpit",
+              "right_armpit_to_right_wrist", "right_wrist_to_neck")
+
+#: Which skeleton path holds which corner.
+CORNER_OF_PATH = {1: "left_armpit", 2: "crotch", 3: "right_armpit"}
+
+#: End parts removed from the contour, in the order the walk meets them, with
+#: the joint they are measured from and the joint giving their direction.
+END_PARTS = (("head", "ShoulderCenter", "Head"), ("hand_left", "WristLeft", "HandLeft"),
+             ("foot_left", "AnkleLeft", "FootLeft"), ("foot_right", "AnkleRight", "FootRight"),
+             ("hand_right", "WristRight", "HandRight"))
+
+#: Joints the segmentation needs.
+REQUIRED_JOINTS = tuple(sorted({j for _, a, b in END_PARTS for j in (a, b)}))
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentationParams:
+    """Parameters of §5.3.1, in pixels at the reference distance (see the module docstring).
+
+    Attributes
+    ----------
+    interval_px : float
+        Resampling interval (3 px, §5.3.1.1).
+    head_radius_px : float
+        Contour points nearer the neck than this, in the head's direction, are
+        the head (80 px, §5.3.1.2).
+    hand_foot_radius_px : float
+        The same for hands (from the wrist) and feet (from the ankle) (50 px).
+    reference_depth_m, reference_focal_px : float
+        Where the pixel constants hold as printed.
+    part_exit_run : int
+        An end part ends at the first run of this many consecutive points
+        outside it; 1 is the dissertation's literal rule, 2 ignores a single
+        noisy point inside a hand or foot.
+    corner : SingleCornerParams
+        The adapted IStraw of §5.3.1.3.
+    """
+
+    interval_px: float = 3.0
+    head_radius_px: float = 80.0
+    hand_foot_radius_px: float = 50.0
+    reference_depth_m: float = REFERENCE_DEPTH_M
+    reference_focal_px: float = REFERENCE_FOCAL_PX
+    part_exit_run: int = 2
+    corner: SingleCornerParams = SingleCornerParams()
+
+
+@dataclasses.dataclass(frozen=True)
+class Segmentation:
+    """The contour cut into eight body-part paths.
+
+    Attributes
+    ----------
+    points : (M, 2) float64
+        The resampled contour, ``(x, y)`` pixels, from the head around.
+    normals : (M, 2) float64
+        Unit outward normals at ``points``.
+    labels : (M,) int8
+        Path index 0..7 (``PATH_NAMES``) of each point; -1 for removed
+        head/hand/foot points.
+    paths : tuple of 8 (n_k,) int64 arrays
+        Indices into ``points`` of each path, in contour order.
+    corners : dict of str to int
+        ``left_armpit``, ``crotch``, ``right_armpit``: index into ``points``.
+    scale : float
+        Pixel scale applied to the constants (1 at the reference distance).
+    interval : float
+        The resampling interval actually used, pixels.
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    labels: np.ndarray
+    paths: tuple
+    corners: dict
+    scale: float
+    interval: float
+
+    def path_points(self, k: int) -> np.ndarray:
+        """(n_k, 2) points of path ``k``."""
+        return self.points[self.paths[k]]
+
+    def corner_xy(self, name: str) -> np.ndarray:
+        """(2,) pixel position of a found corner."""
+        return self.points[self.corners[name]]
+
+
+def pixel_scale(depth_m: float, focal_px: float, *, params: SegmentationParams = SegmentationParams()) -> float:
+    """Factor turning the reference-distance pixel constants into pixels at ``depth_m`` with ``focal_px``."""
+    if not (np.isfinite(depth_m) and depth_m > 0):
+        raise HumanModelError(f"the person's depth must be a positive distance in metres, got {depth_m}")
+    return (focal_px / params.reference_focal_px) * (params.reference_depth_m / depth_m)
+
+
+def resample_closed(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Points every ``spacing`` along a closed polyline, starting at its first point.
+
+    Parameters
+    ----------
+    points : (K, 2) float64
+        Closed contour (the last point links back to the first).
+    spacing : float
+        Arc-length interval, pixels.
+
+    Returns
+    -------
+    (M, 2) float64
+    """
+    closed = np.vstack([points, points[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    total = arc[-1]
+    if total <= spacing * 3:
+        raise HumanModelError(f"the contour is {total:.1f} px long; expected a person's outline")
+    s = np.arange(0.0, total - 0.5 * spacing, spacing)
+    return np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], axis=1)
+
+
+def _end_part_masks(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float,
+                    params: SegmentationParams) -> np.ndarray:
+    """(5, M) bool: which resampled points lie on each end part (§5.3.1.2)."""
+    masks = np.zeros((len(END_PARTS), len(points)), bool)
+    for k, (part, base, tip) in enumerate(END_PARTS):
+        origin = np.asarray(joints_xy[base], np.float64)
+        direction = np.asarray(joints_xy[tip], np.float64) - origin
+        radius = (params.head_radius_px if part == "head" else params.hand_foot_radius_px) * scale
+        rel = points - origin
+        masks[k] = (np.linalg.norm(rel, axis=1) < radius) & (rel @ direction > 0)
+    return masks
+
+
+def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float, *,
+                   params: SegmentationParams = SegmentationParams()) -> list[np.ndarray]:
+    """The five paths of §5.3.1.2 as index arrays into ``points``.
+
+    The walk starts on the head (the contour's start) and tests each point only
+    against the *next* end part in contour order — head, left hand, left foot,
+    right foot, right hand, head — so a point can never jump to a part that is
+    not adjacent (the continuity rules of §5.3.1.2).
+    """
+    missing = [j for j in REQUIRED_JOINTS if j not in joints_xy or not np.all(np.isfinite(joints_xy[j]))]
+    if missing:
+        raise HumanModelError(f"contour segmentation needs the joints {missing}; the capture's skeleton lacks them")
+    masks = _end_part_masks(points, joints_xy, scale, params)
+    m = len(points)
+    i = 0
+    while i < m and masks[0, i]:  # the contour starts on the head
+        i += 1
+    if i == 0:
+        raise HumanModelError("the contour does not start on the head; expected it to be ordered from the head")
+    paths = []
+    for k in range(len(SKELETON_PATHS)):
+        nxt = (k + 1) % len(END_PARTS)
+        start = i
+        while i < m and not masks[nxt, i]:
+            i += 1
+        if i >= m and nxt != 0:
+            raise HumanModelError(
+                f"could not find the {END_PARTS[nxt][0].replace('_', ' ')} on the contour (path "
+                f"{SKELETON_PATHS[k]}); expected the person in the initial pose with it apart from the body")
+        paths.append(np.arange(start, i))
+        if nxt == 0:
+            break
+        run = 0
+        while i < m and run < params.part_exit_run:  # skip the end part
+            run = run + 1 if not masks[nxt, i] else 0
+            i += 1
+        i -= run
+    for name, path in zip(SKELETON_PATHS, paths):
+        if len(path) < 2 * params.corner.window + 2:
+            raise HumanModelError(f"path {name} has only {len(path)} resampled points; "
+                                  "expected a longer outline between the end parts")
+    return paths
+
+
+def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *, scale: float = 1.0,
+                    params: SegmentationParams = SegmentationParams()) -> Segmentation:
+    """Segment an ordered closed contour into the eight paths of §5.3.1.
+
+    Parameters
+    ----------
+    contour : (K, 2) float64
+        Closed contour in ``(x, y)`` pixels, starting on the head and running
+        toward the image's right first.
+    joints_xy : mapping of joint name to (2,) float
+        Projected joints in the same image (``segmentation.REQUIRED_JOINTS``).
+    scale : float, keyword-only
+        :func:`pixel_scale` of the capture (1 at the reference distance).
+
+    Raises
+    ------
+    HumanModelError
+        A required joint is missing, an end part is not found, a path is too
+        short, or a path holds no corner.
+    """
+    contour = np.asarray(contour, np.float64)
+    if contour.ndim != 2 or contour.shape[1] != 2 or not np.all(np.isfinite(contour)):
+        raise HumanModelError(f"the contour must be a finite (K, 2) array of pixels, got shape {contour.shape}")
+    interval = params.interval_px * scale
+    points = resample_closed(contour, interval)
+    normals = contour_normals(points, step=1)
+    five = skeleton_paths(points, joints_xy, scale, params=params)
+
+    paths, corners = [], {}
+    for k, path in enumerate(five):
+        if k in CORNER_OF_PATH:
+            try:
+                c = find_single_corner(points[path], params=params.corner)
+            except HumanModelError as err:
+                raise HumanModelError(f"no {CORNER_OF_PATH[k].replace('_', ' ')} found on path "
+                                      f"{SKELETON_PATHS[k]}: {err}") from err
+            corners[CORNER_OF_PATH[k]] = int(path[c])
+            paths += [path[:c + 1], path[c:]]  # the corner point ends one path and starts the next
+        else:
+            paths.append(path)
+    labels = np.full(len(points), -1, np.int8)
+    for k, path in enumerate(paths):
+        labels[path] = k
+    for name, idx in corners.items():  # a corner belongs to the path it ends
+        labels[idx] = PATH_NAMES.index({"left_armpit": "left_wrist_to_left_armpit", "crotch": "left_ankle_to_crotch",
+                                         "right_armpit": "right_ankle_to_right_armpit"}[name])
+    return Segmentation(points=points, normals=normals, labels=labels, paths=tuple(paths), corners=corners,
+                        scale=scale, interval=interval)
+
+
+def require_enough_points(segmentation: Segmentation, anchor_counts: np.ndarray) -> None:
+    """Each path needs at least as many resampled points as its anchor set (§5.3.1.1).
+
+    Raises
+    ------
+    HumanModelError
+        Naming the first path that is too short.
+    """
+    for k, (path, n) in enumerate(zip(segmentation.paths, anchor_counts)):
+        if len(path) < n:
+            raise HumanModelError(
+                f"path {PATH_NAMES[k]} has {len(path)} contour points but {int(n)} anchors; "
+                f"expected at least one point per anchor (a smaller resampling interval, "
+                f"{segmentation.interval:.2f} px now, or a person nearer the camera)")
+
+
+def segment_capture_contour(contour: np.ndarray, capture, *,
+                            params: SegmentationParams = SegmentationParams()) -> Segmentation:
+    """Segment a participant's traced contour using the capture's skeleton and calibration.
+
+    The joints are projected into the color image; the pixel scale comes from
+    the mean color-camera depth of the hip and shoulder centres and the color
+    camera's focal length (see the module docstring).
+
+    Raises
+    ------
+    HumanModelError
+        The capture has no skeleton or calibration, or a needed joint is not tracked.
+    """
+    from .camera import depth_points_to_color
+    from .capture import NOT_TRACKED
+    from .skeleton import JOINT_NAMES
+
+    if capture.joints is None:
+        raise HumanModelError("contour segmentation needs the skeleton joints; this capture has none")
+    if capture.calibration is None:
+        raise HumanModelError("contour segmentation needs the capture's calibration to project the joints")
+    states = capture.joints.states
+    untracked = [j for j in REQUIRED_JOINTS if states[JOINT_NAMES.index(j)] == NOT_TRACKED]
+    if untracked:
+        raise HumanModelError(f"contour segmentation needs the joints {untracked}, which are not tracked")
+    xy, z = depth_points_to_color(capture.joints.positions, capture.calibration)
+    joints_xy = {name: xy[i] for i, name in enumerate(JOINT_NAMES)}
+    depth = float(np.mean(z[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")]]))
+    scale = pixel_scale(depth, float(capture.calibration.color.fx), params=params)
+    return segment_contour(contour, joints_xy, scale=scale, params=params)
