@@ -49,7 +49,9 @@ def _mask(mask, what: str, shape=None) -> np.ndarray:
 def contour_diff(generated_xy, real_xy) -> float:
     """*Diff* of §6.3.1: mean distance from each generated-contour pixel to the nearest real-contour pixel.
 
-    ``Diff_gc = (1/n) Σ_i d_gc^i`` with ``d_gc^i = min_j ‖p_gc^i − p_rc^j‖``.
+    ``Diff_gc = (1/n) Σ_i d_gc^i`` with ``d_gc^i = min_j ‖p_gc^i − p_rc^j‖``
+    (the dissertation's formula sums ``p_gc^i``, a typo for the distances it
+    defines just before).
 
     Parameters
     ----------
@@ -135,7 +137,10 @@ def texture_false_rates(model_mask, true_mask, *, background_on_model_mask=None,
     - total false rate = their sum (Table 6.3).
 
     Both rates share the denominator ``n_t``; the false positive rate is not
-    divided by the number of background pixels.
+    divided by the number of background pixels. (In Table 6.3, participant
+    #3's total, 4.1342%, repeats its false negative rate instead of the sum
+    5.7992%, and the mean total 5.8066% was averaged with that value; the
+    mean of the sums is 5.9731%.)
 
     By default the model is rendered in the capture's color camera and its
     texture is the color image at the same pixel, so a model pixel shows

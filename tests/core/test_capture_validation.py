@@ -244,6 +244,11 @@ def test_capture_load_missing_and_corrupt_images(saved):
     (saved / COLOR_FILE).write_bytes(color[:60])
     with pytest.raises(HumanModelError, match=f"{COLOR_FILE}: corrupt PNG"):
         load_capture(saved)
+    flipped = bytearray(color)
+    flipped[len(flipped) // 2] ^= 0xFF  # a damaged byte inside the image data (CRC error)
+    (saved / COLOR_FILE).write_bytes(bytes(flipped))
+    with pytest.raises(HumanModelError, match=f"{COLOR_FILE}: corrupt PNG"):
+        load_capture(saved)
 
 
 def test_capture_load_wrong_bit_depth_and_channels(saved):
