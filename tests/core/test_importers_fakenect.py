@@ -151,3 +151,13 @@ def test_importers_fakenect_size_mismatch_without_calibration(tmp_path):
     write_fakenect(folder, np.random.default_rng(6), depth_times=[1.0], color_times=[1.0])
     with pytest.raises(HumanModelError, match="size mismatch"):
         import_fakenect(folder)  # 16x12 images against the 640x480 Burrus calibration
+
+
+def test_importers_fakenect_capture_saves_and_loads(tmp_path):
+    from humanmodel_addon.core.capture import load_capture, save_capture
+    folder = tmp_path / "rec"
+    write_fakenect(folder, np.random.default_rng(7), depth_times=[2.0], color_times=[2.01], size=(640, 480))
+    capture, _ = import_fakenect(folder)
+    save_capture(capture, tmp_path / "saved")
+    loaded = load_capture(tmp_path / "saved")
+    assert loaded == capture and loaded.calibration == KINECT_V1_BURRUS and loaded.source == "fakenect"
