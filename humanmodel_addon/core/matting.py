@@ -173,26 +173,22 @@ class SampleMatchProblem:
         self.fg_yx = self._sorted_samples(fg, img)
         self.bg_yx = self._sorted_samples(bg, img)
         uy, ux = self.unknown_yx.T
-        # channel-first (structure of arrays) so the per-pair sums over RGB and (x, y) are row adds
-        self.ci = np.ascontiguousarray(img[uy, ux].T)
-        self.xi = np.stack([ux, uy]).astype(np.float32)
-        self.cf = np.ascontiguousarray(img[self.fg_yx[:, 0], self.fg_yx[:, 1]].T)
-        self.cb = np.ascontiguousarray(img[self.bg_yx[:, 0], self.bg_yx[:, 1]].T)
-        self.xf = np.ascontiguousarray(self.fg_yx[:, ::-1].T.astype(np.float32))
-        self.xb = np.ascontiguousarray(self.bg_yx[:, ::-1].T.astype(np.float32))
+        fy, fx = self.fg_yx.T
+        by, bx = self.bg_yx.T
         self.use_depth = depth is not None and w_d > 0
-        if self.use_depth:
-            d = np.asarray(depth, dtype=np.float32)
-            # a missing depth (NaN) anywhere in eq. 3.4 makes the term 0: encode it as an infinite
-            # distance for a sample and as "no term" for the pixel
-            self.di = d[uy, ux]
-            self.di_ok = np.isfinite(self.di)
-            self.di = np.where(self.di_ok, self.di, 0.0).astype(np.float32)
-            self.df = d[self.fg_yx[:, 0], self.fg_yx[:, 1]]
-            self.db = d[self.bg_yx[:, 0], self.bg_yx[:, 1]]
+        d = np.asarray(depth, dtype=np.float32) if self.use_depth else np.zeros(self.shape, np.float32)
         # M_F, M_B of eq. 3.3 and the spatially closest samples (initial guess)
-        self.mf, self.nearest_fg = self._nearest(fg, self.fg_yx)
-        self.mb, self.nearest_bg = self._nearest(bg, self.bg_yx)
+        mf, self.nearest_fg = self._nearest(fg, self.fg_yx)
+        mb, self.nearest_bg = self._nearest(bg, self.bg_yx)
+        # channel-first packed rows, so one gather fetches a sample and the sums over RGB and (x, y)
+        # are row adds. Samples: r, g, b, x, y, depth (NaN = none).
+        self.f_rows = np.vstack([img[fy, fx].T, fx, fy, d[fy, fx]]).astype(np.float32)
+        self.b_rows = np.vstack([img[by, bx].T, bx, by, d[by, bx]]).astype(np.float32)
+        # Unknown pixels: r, g, b, x, y, depth (0 where none), w_s / M_F, w_s / M_B, w_d (0 where no depth).
+        di = d[uy, ux]
+        has_depth = np.isfinite(di)
+        self.p_rows = np.vstack([img[uy, ux].T, ux, uy, np.where(has_depth, di, 0.0),
+                                 w_s / mf, w_s / mb, np.where(has_depth, w_d, 0.0)]).astype(np.float32)
 
     @staticmethod
     def _sorted_samples(sel: np.ndarray, img: np.ndarray) -> np.ndarray:
@@ -201,11 +197,15 @@ class SampleMatchProblem:
         return yx[np.argsort(intensity, kind="stable")]
 
     def _nearest(self, sel: np.ndarray, yx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        dist, (iy, ix) = ndimage.distance_transform_edt(~sel, return_indices=True)
-        lookup = np.full(self.shape, -1, dtype=np.int64)
-        lookup[yx[:, 0], yx[:, 1]] = np.arange(len(yx))
+        """Distance to and index of each unknown pixel's nearest sample (EDT over the band's bounding box)."""
         uy, ux = self.unknown_yx.T
-        return np.maximum(dist[uy, ux], 1.0).astype(np.float32), lookup[iy[uy, ux], ix[uy, ux]]
+        y0, y1 = max(min(uy.min(), yx[:, 0].min()) - 1, 0), max(uy.max(), yx[:, 0].max()) + 2
+        x0, x1 = max(min(ux.min(), yx[:, 1].min()) - 1, 0), max(ux.max(), yx[:, 1].max()) + 2
+        dist, (iy, ix) = ndimage.distance_transform_edt(~sel[y0:y1, x0:x1], return_indices=True)
+        lookup = np.full(dist.shape, -1, dtype=np.int64)
+        lookup[yx[:, 0] - y0, yx[:, 1] - x0] = np.arange(len(yx))
+        ly, lx = uy - y0, ux - x0
+        return np.maximum(dist[ly, lx], 1.0).astype(np.float32), lookup[iy[ly, lx], ix[ly, lx]]
 
     @property
     def n_pixels(self) -> int:
@@ -224,24 +224,27 @@ class SampleMatchProblem:
         -------
         cost, alpha : float32 arrays
         """
-        ci, cf, cb = self.ci[:, p], self.cf[:, fi], self.cb[:, bj]
-        fb = cf - cb
-        ib = ci - cb
+        f = np.take(self.f_rows, fi, axis=1)
+        b = np.take(self.b_rows, bj, axis=1)
+        q = self.p_rows[:, p]
+        fb = f[:3] - b[:3]
+        res = q[:3] - b[:3]
         den = (fb * fb).sum(axis=0)
-        alpha = np.clip((ib * fb).sum(axis=0) / np.maximum(den, np.float32(1e-12)), 0.0, 1.0)  # eq. 3.1
-        res = ib - alpha * fb  # C_I - (alpha C_F + (1 - alpha) C_B)
-        c = self.w_c * np.sqrt((res * res).sum(axis=0))  # eq. 3.2
-        xi = self.xi[:, p]
-        df = self.xf[:, fi] - xi
-        db = self.xb[:, bj] - xi
-        c += self.w_s * (np.sqrt((df * df).sum(axis=0)) / self.mf[p])  # eq. 3.3, F
-        c += self.w_s * (np.sqrt((db * db).sum(axis=0)) / self.mb[p])  # eq. 3.3, B
+        np.maximum(den, np.float32(1e-12), out=den)
+        alpha = (res * fb).sum(axis=0)
+        alpha /= den
+        np.clip(alpha, 0.0, 1.0, out=alpha)  # eq. 3.1
+        res -= alpha * fb  # C_I - (alpha C_F + (1 - alpha) C_B)
+        c = np.sqrt((res * res).sum(axis=0))
+        c *= self.w_c  # eq. 3.2
+        dx = f[3:5] - q[3:5]
+        c += np.sqrt((dx * dx).sum(axis=0)) * q[6]  # eq. 3.3, F: w_s |X_F - X_I| / M_F
+        dx = b[3:5] - q[3:5]
+        c += np.sqrt((dx * dx).sum(axis=0)) * q[7]  # eq. 3.3, B
         if self.use_depth:
-            di = self.di[p]
-            with np.errstate(invalid="ignore"):
-                e = np.fmin(np.abs(self.df[fi] - di), np.abs(self.db[bj] - di))  # eq. 3.4
-            e = np.where(self.di_ok[p] & np.isfinite(e), e, np.float32(0.0))
-            c += self.w_d * e
+            e = np.fmin(np.abs(f[5] - q[5]), np.abs(b[5] - q[5]))  # eq. 3.4, a missing sample depth ignored
+            np.nan_to_num(e, copy=False)  # no sample depth at all: no term
+            c += e * q[8]
         return c, alpha
 
     def neighbours(self) -> list[np.ndarray]:

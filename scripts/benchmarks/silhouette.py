@@ -17,6 +17,7 @@ built here (:func:`synthetic_participant`).
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import cv2
@@ -67,8 +68,9 @@ def synthetic_participant(seed: int, *, size=(640, 480)):
     -------
     capture : Capture
     truth : dict
-        ``alpha`` (H, W) float32 true matte; ``contour`` (K, 2) true contour
-        pixels (outer boundary of alpha >= 0.5).
+        ``alpha`` (H, W) float32 true matte; ``contour`` (K, 2) true contour,
+        ``(x, y)``: the sub-pixel 0.5 iso-line of the true alpha (marching
+        squares, scikit-image), as the project's simulator defines it.
     """
     rng = np.random.default_rng(seed)
     W, H = size
@@ -194,10 +196,10 @@ def synthetic_participant(seed: int, *, size=(640, 480)):
     states[JOINT_NAMES.index("Head")] = TRACKED
     capture = Capture(color=color, depth=depth, body_index=body, joints=Joints(positions, states),
                       calibration=cal, device="synthetic")
-    true_mask = (alpha >= 0.5).astype(np.uint8)
-    cs, _ = cv2.findContours(true_mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    true_contour = max(cs, key=cv2.contourArea).reshape(-1, 2).astype(np.float64)
-    return capture, {"alpha": alpha, "contour": true_contour}
+    from skimage.measure import find_contours  # benchmark-only dependency
+
+    rc = max(find_contours(alpha, 0.5), key=len)
+    return capture, {"alpha": alpha, "contour": rc[:, ::-1].copy()}
 
 
 def participants(ctx):
@@ -214,13 +216,17 @@ def participants(ctx):
 # --------------------------------------------------------------------------- metrics
 
 def contour_diff(generated: np.ndarray, true: np.ndarray) -> float:
-    """§6.3.1 Diff: mean distance from each generated contour pixel to the nearest true contour pixel."""
-    d, _ = cKDTree(true).query(generated)
-    return float(d.mean())
+    """§6.3.1 Diff: mean distance from each generated contour pixel to the nearest true contour point."""
+    try:
+        from humanmodel_addon.core.evaluation import contour_diff as shared
+    except ImportError:
+        d, _ = cKDTree(true).query(generated)
+        return float(d.mean())
+    return shared(generated, true)
 
 
 def alpha_errors(alpha: np.ndarray, true_alpha: np.ndarray, trimap: np.ndarray) -> tuple[float, float]:
-    """SAD (/1000) and MSE over the unknown band, alpha in 0..1."""
+    """SAD (/1000) and MSE over the unknown band, alpha in 0..1 (technical notes §4.3)."""
     u = trimap == UNKNOWN
     e = alpha[u].astype(np.float64) - true_alpha[u]
     return float(np.abs(e).sum() / 1000.0), float((e * e).mean())
@@ -241,7 +247,7 @@ def run(ctx) -> Section:
     pymatting.estimate_alpha_cf(warm, tri)
 
     table = []
-    rows = {"participants": [], "source": source}
+    rows = {"participants": [], "source": source, "params": dataclasses.asdict(params)}
     for name, capture, truth in people:
         s = sil.extract_silhouette(capture, params=params, seed=0)
         ours_s = s.timings["trimap"] + s.timings["matting"] + s.timings["postprocess"]
@@ -251,9 +257,12 @@ def run(ctx) -> Section:
         a_cf = np.clip(a_cf, 0, 1).astype(np.float32)
         _, _, cf_contour, _ = sil.contour_from_alpha(a_cf, params=params, head_xy=s.head_xy)
         raw_alpha = s.rough_mask.astype(np.float32)
+        alt = sil.SilhouetteParams(subpixel=not params.subpixel)
+        _, _, alt_contour, _ = sil.contour_from_alpha(s.alpha, params=alt, head_xy=s.head_xy)
         rec = {
             "name": name,
             "ours_diff": contour_diff(s.contour, truth["contour"]),
+            "ours_alt_diff": contour_diff(alt_contour, truth["contour"]),
             "raw_diff": contour_diff(_raw_contour(s.rough_mask), truth["contour"]),
             "cf_diff": contour_diff(cf_contour, truth["contour"]),
             "ours_sad_mse": alpha_errors(s.alpha, truth["alpha"], s.trimap),
@@ -265,7 +274,7 @@ def run(ctx) -> Section:
             "unknown_pixels": int((s.trimap == UNKNOWN).sum()),
         }
         rows["participants"].append(rec)
-        table.append([name, rec["ours_diff"], rec["raw_diff"], rec["cf_diff"],
+        table.append([name, rec["ours_diff"], rec["ours_alt_diff"], rec["raw_diff"], rec["cf_diff"],
                       rec["ours_sad_mse"][0], rec["raw_sad_mse"][0], rec["cf_sad_mse"][0],
                       rec["ours_sad_mse"][1], rec["raw_sad_mse"][1], rec["cf_sad_mse"][1],
                       rec["ours_seconds"], rec["cf_seconds"]])
@@ -276,6 +285,7 @@ def run(ctx) -> Section:
     mean = lambda key, i=None: float(np.mean([p[key] if i is None else p[key][i] for p in P]))  # noqa: E731
     summary = {
         "ours_mean_diff": mean("ours_diff"), "ours_max_diff": float(max(p["ours_diff"] for p in P)),
+        "ours_alt_mean_diff": mean("ours_alt_diff"),
         "raw_mean_diff": mean("raw_diff"), "cf_mean_diff": mean("cf_diff"),
         "ours_mean_sad": mean("ours_sad_mse", 0), "raw_mean_sad": mean("raw_sad_mse", 0),
         "cf_mean_sad": mean("cf_sad_mse", 0),
@@ -285,7 +295,8 @@ def run(ctx) -> Section:
         "cf_mean_seconds": mean("cf_seconds"),
     }
     rows.update(summary)
-    table.append(["**mean**", summary["ours_mean_diff"], summary["raw_mean_diff"], summary["cf_mean_diff"],
+    table.append(["**mean**", summary["ours_mean_diff"], summary["ours_alt_mean_diff"], summary["raw_mean_diff"],
+                  summary["cf_mean_diff"],
                   summary["ours_mean_sad"], summary["raw_mean_sad"], summary["cf_mean_sad"],
                   summary["ours_mean_mse"], summary["raw_mean_mse"], summary["cf_mean_mse"],
                   summary["ours_mean_seconds"], summary["cf_mean_seconds"]])
@@ -304,7 +315,8 @@ def run(ctx) -> Section:
         print(f"[silhouette] {g[0]}: {g[1]:.4g} (goal {g[2]}) {g[3]}", flush=True)
     md = (f"Data: {source}; {len(P)} participants, {capture.color.shape[1]}x{capture.color.shape[0]}. "
           "Dissertation (real Kinect data): mean Diff 1.15 px.\n\n"
-          + md_table(["participant", "Diff ours", "Diff raw mask", "Diff pymatting cf",
+          + md_table(["participant", "Diff ours", f"Diff ours, subpixel={alt.subpixel}", "Diff raw mask",
+                      "Diff pymatting cf",
                       "SAD ours", "SAD raw", "SAD cf", "MSE ours", "MSE raw", "MSE cf", "s ours", "s cf"], table)
           + "\nDiff in pixels (§6.3.1); SAD (/1000) and MSE over the trimap's unknown band, alpha 0..1; "
             "time: ours = trimap + matting + post-process, cf = `pymatting.estimate_alpha_cf` alone "
