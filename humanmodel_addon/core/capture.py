@@ -528,7 +528,8 @@ def validate_capture(capture: Capture, *, require: Sequence[str] = ("body_index"
     Returns
     -------
     list of str
-        Warnings (missing optional pieces, untracked joints).
+        Warnings (missing body mask, skeleton or calibration when not
+        required, untracked joints, person pixels without depth).
 
     Raises
     ------
@@ -547,8 +548,8 @@ def validate_capture(capture: Capture, *, require: Sequence[str] = ("body_index"
     for piece, (label, stage) in REQUIREMENTS.items():
         present = capture.calibration is not None or capture.depth_to_color is not None \
             if piece == "calibration" else getattr(capture, piece) is not None
-        if present:
-            continue
+        if present or (piece == "face" and piece not in require):
+            continue  # face tracking is optional in the dissertation's data too: no warning unless required
         message = f"{stage} needs {label}; this capture ({capture.origin()}) has none"
         (errors if piece in require else warnings).append(message)
 
