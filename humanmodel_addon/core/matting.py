@@ -293,7 +293,7 @@ def sample_match(problem: SampleMatchProblem, *, iterations: int = 10, beta: flo
     while omega.max() * beta ** k >= 1.0:  # eq. 3.6: until the search window radius is below 1
         radii.append(omega * beta ** k)
         k += 1
-    hi = omega - 1.0
+    hi = (omega - 1.0).astype(np.float32)
     N = problem.n_pixels
 
     def try_pairs(p, cf, cb):
@@ -312,13 +312,20 @@ def sample_match(problem: SampleMatchProblem, *, iterations: int = 10, beta: flo
             try_pairs(p, fi[src], bj[src])
         # random search, eq. 3.6: (i_k, j_k) = (i, j) + omega beta^k R_k, R_k ~ U[-1, 1]^2
         for radius in radii:
-            cand = np.stack([fi, bj], axis=1) + rng.uniform(-1.0, 1.0, size=(N, 2)) * radius
-            cand = np.rint(cand)
-            # reflect at the ends of the sorted sample lists rather than pile trials up on them
-            cand = np.abs(cand)
-            cand = np.where(cand > hi, 2.0 * hi - cand, cand)
-            cand = np.clip(cand, 0.0, hi).astype(np.int64)
-            try_pairs(slice(None), cand[:, 0], cand[:, 1])
+            cand = []
+            for cur, rad, top in ((fi, radius[0], hi[0]), (bj, radius[1], hi[1])):
+                c = rng.random(N, dtype=np.float32)
+                c *= np.float32(2.0 * rad)
+                c += cur - np.float32(rad)  # (i, j) + omega beta^k R_k, R_k ~ U[-1, 1]
+                np.rint(c, out=c)
+                # reflect at the ends of the sorted sample lists rather than pile trials up on them
+                np.abs(c, out=c)
+                c -= top
+                np.abs(c, out=c)
+                np.subtract(top, c, out=c)
+                np.maximum(c, 0.0, out=c)
+                cand.append(c.astype(np.int64))
+            try_pairs(slice(None), cand[0], cand[1])
     return fi, bj, cost, alpha
 
 
