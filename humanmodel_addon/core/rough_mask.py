@@ -66,7 +66,7 @@ class RoughMask:
     shift_right: float
 
 
-def map_depth_to_color(capture: Capture) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def map_depth_to_color(capture: Capture, *, fallback_depth: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
     """Color-image coordinates of every depth pixel.
 
     Parameters
@@ -74,12 +74,16 @@ def map_depth_to_color(capture: Capture) -> tuple[np.ndarray, np.ndarray, np.nda
     capture : Capture
         Needs ``depth`` and either ``depth_to_color`` or ``calibration``
         (``depth_to_color`` wins when both are present).
+    fallback_depth : float or None
+        Metres. With a calibration, depth pixels without data (0) are mapped
+        as if at this depth, so that background without depth (out of range)
+        still lands in the color image as background; their ``z`` stays NaN.
 
     Returns
     -------
     xy : (h, w, 2) float64
         ``(x, y)`` color pixel of each depth pixel; NaN where unmapped (no
-        depth, or behind the color camera).
+        depth and no fallback, or behind the color camera).
     z : (h, w) float64
         Depth of each depth pixel in the color camera frame, metres (NaN where
         unmapped). With a per-pixel map the depth camera's z is used.
@@ -98,7 +102,9 @@ def map_depth_to_color(capture: Capture) -> tuple[np.ndarray, np.ndarray, np.nda
     if cal is None:
         raise HumanModelError("capture has neither a calibration nor a depth_to_color map; "
                               "the body mask cannot be mapped into the color image")
-    vs, us = np.nonzero(valid)
+    mapped = valid if fallback_depth is None else np.ones_like(valid)
+    depth_m = np.where(valid, depth_m, fallback_depth if fallback_depth is not None else np.nan)
+    vs, us = np.nonzero(mapped)
     if any(cal.depth.distortion):
         pix = np.stack([us, vs], axis=1).astype(np.float64).reshape(-1, 1, 2)
         norm = cv2.undistortPoints(pix, cal.depth.matrix(), np.asarray(cal.depth.distortion, np.float64))
@@ -120,6 +126,7 @@ def map_depth_to_color(capture: Capture) -> tuple[np.ndarray, np.ndarray, np.nda
     z = np.full((h, w), np.nan)
     xy[vs[in_front], us[in_front]] = proj.reshape(-1, 2)
     z[vs[in_front], us[in_front]] = pts_c[in_front, 2]
+    z[~valid] = np.nan
     return xy, z
 
 
@@ -132,7 +139,8 @@ def splat_to_color(xy: np.ndarray, z: np.ndarray, body: np.ndarray, color_shape:
     xy : (h, w, 2) float64
         Color coordinates per depth pixel (NaN = unmapped).
     z : (h, w) float64
-        Depth per depth pixel, metres.
+        Depth per depth pixel, metres; NaN = a label-only sample (lands, but
+        gives no registered depth).
     body : (h, w) bool
         Body index over the depth image.
     color_shape : (H, W)
@@ -151,7 +159,7 @@ def splat_to_color(xy: np.ndarray, z: np.ndarray, body: np.ndarray, color_shape:
         Number of body samples that fell outside the color image.
     """
     H, W = color_shape
-    ok = np.isfinite(xy[..., 0]) & np.isfinite(z)
+    ok = np.isfinite(xy[..., 0]) & np.isfinite(xy[..., 1])
     px = np.rint(xy[..., 0][ok]).astype(np.int64)
     py = np.rint(xy[..., 1][ok]).astype(np.int64)
     zz = z[ok]
@@ -161,10 +169,13 @@ def splat_to_color(xy: np.ndarray, z: np.ndarray, body: np.ndarray, color_shape:
     px, py, zz, bb = px[inside], py[inside], zz[inside], bb[inside]
     flat = py * W + px
     zbuf = np.full(H * W, np.inf)
-    np.minimum.at(zbuf, flat, zz)
+    has_z = np.isfinite(zz)
+    np.minimum.at(zbuf, flat[has_z], zz[has_z])
+    zbuf[~np.isfinite(zbuf)] = np.nan
     label = np.zeros(H * W, dtype=bool)
     label[flat[bb]] = True
-    filled = np.isfinite(zbuf)
+    filled = np.zeros(H * W, dtype=bool)
+    filled[flat] = True
     zbuf = zbuf.reshape(H, W)
     label = label.reshape(H, W)
     filled = filled.reshape(H, W)
@@ -341,7 +352,9 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
     h, w = body.shape
     if fill_radius is None:
         fill_radius = 1.5 * max(1.0, W / w, H / h)
-    xy, z = map_depth_to_color(capture)
+    # background without depth data is mapped as if at the person's depth: it only has to land as background
+    person_depth = float(np.median(capture.depth[body & (capture.depth > 0)])) / 1000.0
+    xy, z = map_depth_to_color(capture, fallback_depth=person_depth)
     mapped, depth, outside = splat_to_color(xy, z, body, (H, W), fill_radius=fill_radius)
     if outside > 0:
         raise HumanModelError(f"the person touches the image border: {outside} body pixels map outside the "

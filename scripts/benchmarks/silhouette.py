@@ -251,8 +251,10 @@ def run(ctx) -> Section:
     for name, capture, truth in people:
         s = sil.extract_silhouette(capture, params=params, seed=0)
         ours_s = s.timings["trimap"] + s.timings["matting"] + s.timings["postprocess"]
+        image01 = capture.color.astype(np.float64) / 255.0
+        trimap01 = s.trimap.astype(np.float64) / 255.0
         t0 = time.perf_counter()
-        a_cf = pymatting.estimate_alpha_cf(capture.color.astype(np.float64) / 255.0, s.trimap.astype(np.float64) / 255.0)
+        a_cf = pymatting.estimate_alpha_cf(image01, trimap01)
         cf_s = time.perf_counter() - t0
         a_cf = np.clip(a_cf, 0, 1).astype(np.float32)
         _, _, cf_contour, _ = sil.contour_from_alpha(a_cf, params=params, head_xy=s.head_xy)

@@ -107,6 +107,14 @@ def test_silhouette_identity_calibration_and_per_pixel_map_agree():
     np.testing.assert_allclose(a.depth[cap.body_index], 2.0, atol=1e-6)
 
 
+def test_silhouette_background_without_depth_stays_background():
+    cap, _ = _capture(shift=0)
+    no_bg = np.where(cap.body_index, cap.depth, 0).astype(np.uint16)  # wall out of range
+    r = rough_mask(dataclasses.replace(cap, depth=no_bg), estimate_shift=False, r=0.0)
+    np.testing.assert_array_equal(r.mapped, cap.body_index)
+    assert np.all(np.isnan(r.depth[~cap.body_index]))
+
+
 def test_silhouette_error_no_person():
     cap, _ = _capture(body_override=np.zeros((H, W), bool))
     with pytest.raises(HumanModelError, match="no person"):

@@ -1,4 +1,7 @@
-"""Trimap (§5.2.2.2) and post-process (§5.2.2.3): band width, holes/islands, eq. 5.2 kernel, contour order, normals."""
+"""Trimap (§5.2.2.2) and post-process (§5.2.2.3).
+
+Band width, holes and islands, the eq. 5.2 kernel, contour order and normals.
+"""
 import cv2
 import numpy as np
 import pytest
