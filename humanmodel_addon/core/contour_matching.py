@@ -1,0 +1,229 @@
+"""Contour matching: an HMM per path, solved by Viterbi (dissertation §3.4, after Kraevoy et al.).
+
+Hidden states are the anchors of one set (ordered along the template's
+silhouette), observations the contour points of the matching path (ordered
+along the participant's contour). Emission (eq. 3.7) rewards proximity and
+agreeing normals; transition (eq. 3.8) rewards consecutive contour points going
+to anchors spaced as the points are (continuity). The state sequence is
+monotone (an anchor path never runs backward), starts at the set's first anchor
+and ends at its last, since the segmentation has already put the path's ends
+on corresponding body landmarks. A post-process keeps, for each anchor, only
+its most probable contour point (one-to-one, by emission).
+
+Normalisation (so that σ_P = 0.5, σ_N = 1, σ_C = 0.05 mean what they meant)
+------------------------------------------------------------------------------
+- Proximity ``d_P = (p_x - v_x)^2 + (p_y - v_y)^2`` is taken in units of the
+  template's *shoulder width in the image* (distance between the projected
+  shoulder joints). With σ_P = 0.5 the proximity factor of eq. 3.7 is flat for
+  offsets below ~0.3 shoulder widths and falls to e^-2 at one shoulder width:
+  it keeps an anchor from matching another part of the body without fighting
+  the continuity term over small misalignments.
+- Normal difference ``d_N = n_p · n_v`` is scale-free (unit normals; the
+  contour normal lifted to 3D with z = 0, the mesh normal in camera space), so
+  eq. 3.7's ``(d_N - 1)`` is 0 for agreeing and -2 for opposite normals.
+- Continuity ``d_C = |v_i - v_{i-1}|^2 / |p_i - p_{i-1}|^2`` is a ratio of
+  image-plane spacings (anchors as projected), so it is scale-free as printed.
+
+All log-probabilities; Viterbi is vectorised over states (a banded transition
+of width ``max_skip + 1``).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .errors import HumanModelError
+
+
+@dataclasses.dataclass(frozen=True)
+class MatchingParams:
+    """Eq. 3.7–3.8 constants and the HMM's structure.
+
+    Attributes
+    ----------
+    sigma_p, sigma_n, sigma_c : float
+        σ_P = 0.5, σ_N = 1, σ_C = 0.05 (§3.4.2).
+    max_skip : int
+        Largest anchor step between consecutive contour points (the band of
+        the transition matrix); larger steps are impossible.
+    pin_ends : bool
+        Start at the first anchor and end at the last (the segmentation's path
+        ends are landmarks). False for a free start and end.
+    """
+
+    sigma_p: float = 0.5
+    sigma_n: float = 1.0
+    sigma_c: float = 0.05
+    max_skip: int = 6
+    pin_ends: bool = True
+
+
+@dataclasses.dataclass(frozen=True)
+class PathMatch:
+    """The match of one anchor set to one contour path.
+
+    Attributes
+    ----------
+    states : (m,) int64
+        Viterbi state (anchor position in the set) of every contour point.
+    point_of_anchor : (n,) int64
+        After the one-to-one post-process, the contour point index (into the
+        path) of each anchor; -1 where the anchor kept no point.
+    log_probability : float
+        Log-probability of the Viterbi path.
+    """
+
+    states: np.ndarray
+    point_of_anchor: np.ndarray
+    log_probability: float
+
+
+def log_emission(points: np.ndarray, point_normals: np.ndarray, anchors: np.ndarray, anchor_normals: np.ndarray,
+                 unit: float, params: MatchingParams = MatchingParams()) -> np.ndarray:
+    """Eq. 3.7 in log space, (m, n): contour point j emitted by anchor i.
+
+    Parameters
+    ----------
+    points : (m, 2) float64
+        Contour points, pixels.
+    point_normals : (m, 2) float64
+        Unit outward contour normals.
+    anchors : (n, 2) float64
+        Projected anchors, pixels.
+    anchor_normals : (n, 3) or (n, 2) float64
+        Mesh normals at the anchors in camera space (only x and y matter, since
+        the contour normal has z = 0).
+    unit : float
+        Pixels per normalised unit (the template's shoulder width in the image).
+    """
+    d = (points[:, None, :] - anchors[None, :, :]) / unit
+    d_p = np.einsum("mnk,mnk->mn", d, d)
+    d_n = point_normals @ np.asarray(anchor_normals)[:, :2].T
+    return -0.5 * (d_p / params.sigma_p) ** 2 - 0.5 * ((d_n - 1.0) / params.sigma_n) ** 2
+
+
+def log_transition(anchors: np.ndarray, step_lengths: np.ndarray, params: MatchingParams = MatchingParams()
+                   ) -> np.ndarray:
+    """Eq. 3.8 in log space for every banded move: (m - 1, n, max_skip + 1).
+
+    Entry ``[t, i, s]`` is the log-probability of going from anchor ``i`` at
+    contour point ``t`` to anchor ``i + s`` at point ``t + 1``;
+    ``d_C = |v_{i+s} - v_i|^2 / |p_{t+1} - p_t|^2``. Moves past the last
+    anchor are ``-inf``.
+    """
+    n = len(anchors)
+    k = params.max_skip + 1
+    gaps = np.full((n, k), np.nan)
+    for s in range(k):
+        if s < n:
+            gaps[: n - s, s] = np.sum((anchors[s:] - anchors[: n - s]) ** 2, axis=1)
+    denom = np.maximum(step_lengths ** 2, 1e-12)[:, None, None]
+    d_c = gaps[None, :, :] / denom
+    out = -0.5 * ((d_c - 1.0) / params.sigma_c) ** 2
+    return np.where(np.isnan(out), -np.inf, out)
+
+
+def viterbi(log_e: np.ndarray, log_t: np.ndarray, *, pin_ends: bool = True) -> tuple[np.ndarray, float]:
+    """Most likely monotone state sequence.
+
+    Parameters
+    ----------
+    log_e : (m, n) float64
+        Log emissions.
+    log_t : (m - 1, n, k) float64
+        Banded log transitions (state i to i + s, s < k).
+    pin_ends : bool
+        Start in state 0 and end in state n - 1.
+
+    Returns
+    -------
+    states : (m,) int64
+    log_probability : float
+    """
+    m, n = log_e.shape
+    k = log_t.shape[2] if m > 1 else 1
+    score = np.full(n, -np.inf)
+    if pin_ends:
+        score[0] = log_e[0, 0]
+    else:
+        score = log_e[0].copy()
+    back = np.zeros((m, n), np.int64)
+    for t in range(1, m):
+        # candidate[s, j]: arrive at j from j - s
+        cand = np.full((k, n), -np.inf)
+        for s in range(k):
+            if s < n:
+                cand[s, s:] = score[: n - s] + log_t[t - 1, : n - s, s]
+        best = np.argmax(cand, axis=0)
+        score = cand[best, np.arange(n)] + log_e[t]
+        back[t] = np.arange(n) - best
+    end = n - 1 if pin_ends else int(np.argmax(score))
+    if not np.isfinite(score[end]):
+        raise HumanModelError(f"no monotone match of {m} contour points to {n} anchors exists; expected at least "
+                              "as many points as anchors and steps within the transition band")
+    states = np.empty(m, np.int64)
+    states[-1] = end
+    for t in range(m - 1, 0, -1):
+        states[t - 1] = back[t, states[t]]
+    return states, float(score[end])
+
+
+def one_to_one(states: np.ndarray, log_e: np.ndarray) -> np.ndarray:
+    """Keep, for each anchor, its contour point of highest emission (the post-process of §3.4.2).
+
+    Returns
+    -------
+    (n,) int64
+        Point index per anchor, -1 where no point chose it.
+    """
+    n = log_e.shape[1]
+    out = np.full(n, -1, np.int64)
+    e = log_e[np.arange(len(states)), states]
+    order = np.lexsort((-e, states))  # by anchor, best emission first (ties: earliest point)
+    first = np.ones(len(order), bool)
+    first[1:] = states[order][1:] != states[order][:-1]
+    out[states[order][first]] = order[first]
+    return out
+
+
+def match_path(points: np.ndarray, point_normals: np.ndarray, anchors: np.ndarray, anchor_normals: np.ndarray,
+               *, unit: float, params: MatchingParams = MatchingParams()) -> PathMatch:
+    """Match one ordered contour path to one ordered anchor set (§3.4).
+
+    Raises
+    ------
+    HumanModelError
+        Fewer contour points than anchors (§5.3.1.1), or no feasible match.
+    """
+    m, n = len(points), len(anchors)
+    if n == 0:
+        raise HumanModelError("an anchor set is empty; expected at least one anchor per path")
+    if m < n:
+        raise HumanModelError(f"{m} contour points cannot match {n} anchors one to one; expected at least as many "
+                              "points as anchors")
+    if unit <= 0:
+        raise HumanModelError(f"the normalisation unit must be positive pixels, got {unit}")
+    log_e = log_emission(points, point_normals, anchors, anchor_normals, unit, params)
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    log_t = log_transition(anchors, steps, params)
+    states, logp = viterbi(log_e, log_t, pin_ends=params.pin_ends)
+    return PathMatch(states=states, point_of_anchor=one_to_one(states, log_e), log_probability=logp)
+
+
+def anchor_targets_2d(points: np.ndarray, match: PathMatch) -> np.ndarray:
+    """Image target of every anchor of the set: its matched point, or for an anchor
+    that kept no point, the contour interpolated between its matched neighbours.
+
+    Returns
+    -------
+    (n, 2) float64
+    """
+    n = len(match.point_of_anchor)
+    matched = np.flatnonzero(match.point_of_anchor >= 0)
+    # the contour parameter (point index) of matched anchors, interpolated for the rest
+    param = np.interp(np.arange(n), matched, match.point_of_anchor[matched].astype(np.float64))
+    lo = np.floor(param).astype(np.int64)
+    hi = np.minimum(lo + 1, len(points) - 1)
+    f = (param - lo)[:, None]
+    return (1 - f) * points[lo] + f * points[hi]
