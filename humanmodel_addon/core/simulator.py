@@ -723,3 +723,41 @@ def simulate_population(seed: int, count: int, *, params: SimulatorParams = Simu
     template = load_template() if template is None else template
     return [simulate_participant(s, params=params, background=background, targets=targets, template=template)
             for s in participant_seeds(seed, count)]
+
+
+def measure_misregistration(capture: Capture, truth: Truth) -> dict:
+    """How far the body mask, mapped to color with the reported calibration, lands from the true silhouette.
+
+    Every body-mask depth pixel is mapped to the color image with the
+    capture's (reported) calibration and the SDK-style mapping
+    (``simulation.kinect.depth_to_color_pixels``). Per color row, the
+    leftmost and rightmost mapped columns are compared with the leftmost and
+    rightmost columns of the true silhouette (``alpha >= 0.5``).
+
+    Returns
+    -------
+    dict
+        ``left_px``, ``right_px``: median column offset (mapped - true) of the
+        left and right outer edges (positive = shifted right, as in Fig. 5.4);
+        ``rows``: rows compared.
+    """
+    from .simulation.kinect import depth_to_color_pixels
+
+    uv = depth_to_color_pixels(np.where(capture.body_index, capture.depth, 0).astype(np.uint16),
+                               capture.calibration)
+    pts = uv[capture.body_index & (capture.depth > 0)]
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    H, W = truth.alpha.shape
+    rows = np.clip(np.round(pts[:, 1]).astype(int), 0, H - 1)
+    lo = np.full(H, np.inf)
+    hi = np.full(H, -np.inf)
+    np.minimum.at(lo, rows, pts[:, 0])
+    np.maximum.at(hi, rows, pts[:, 0])
+    fg = truth.alpha >= 0.5
+    has = fg.any(axis=1)
+    cols = np.arange(W)
+    t_lo = np.where(has, np.where(fg, cols, W).min(axis=1), np.nan)
+    t_hi = np.where(has, np.where(fg, cols, -1).max(axis=1), np.nan)
+    ok = has & np.isfinite(lo) & np.isfinite(hi)
+    return {"left_px": float(np.median(lo[ok] - t_lo[ok])), "right_px": float(np.median(hi[ok] - t_hi[ok])),
+            "rows": int(ok.sum())}
