@@ -142,3 +142,10 @@ def test_simulator_deterministic_by_seed():
     a, ta = simulate_participant(7, params=params)
     b, tb = simulate_participant(7, params=params)
     assert a == b and np.array_equal(ta.alpha, tb.alpha)
+
+
+def test_simulator_compact_alpha_round_trip(simulated, tmp_path):
+    capture, truth = simulated
+    folder = write_participant(tmp_path / "c", capture, truth, compact=True)
+    assert not (folder / "truth" / "alpha.npy").exists()
+    assert np.array_equal(load_truth(folder).alpha, truth.alpha)

@@ -57,13 +57,13 @@ class Misregistration:
         the truth at the principal point.
     scale : float
         Relative focal-length error: the shift grows by ``scale`` pixels per
-        pixel of column (so ~4 px more across a 240 px wide person at 0.017).
+        pixel of column (~4 px more across a 200 px wide person at 0.02).
     translation_error : (3,) tuple of float
         Reported minus true depth→color translation, metres.
     """
 
-    shift_px: float = 3.0
-    scale: float = 0.017
+    shift_px: float = 4.0
+    scale: float = 0.02
     translation_error: tuple = (0.002, 0.001, 0.0)
 
 

@@ -1,0 +1,32 @@
+"""The fixed benchmark population: 10 simulated participants (seed 1), built once per bench run.
+
+Other sections call :func:`participants`; it returns a list of
+``(capture, truth)`` from ``humanmodel_addon.core.simulator``, made exactly as
+``scripts/simulate.py --count 10 --seed 1`` makes them (photo backgrounds from
+scikit-image, MakeHuman body shapes).
+"""
+from __future__ import annotations
+
+import time
+
+from benchmarks.common import PARTICIPANT_COUNT, PARTICIPANT_SEED
+
+CACHE_KEY = "population"
+
+
+def _build():
+    from simulate import simulate
+
+    t0 = time.perf_counter()
+    people = simulate(PARTICIPANT_COUNT, PARTICIPANT_SEED, None, photos=True, shapes=True)
+    return {"people": people, "seconds": time.perf_counter() - t0}
+
+
+def participants(ctx) -> list:
+    """The benchmark participants: [(Capture, Truth)] * 10, simulated once per run."""
+    return ctx.cached(CACHE_KEY, _build)["people"]
+
+
+def build_seconds(ctx) -> float:
+    """Seconds it took to simulate the population in this run (it is built on first use)."""
+    return ctx.cached(CACHE_KEY, _build)["seconds"]
