@@ -26,16 +26,16 @@ registered depth (or a sample without one) contributes no depth cost.
 
 Default weights (eq. 3.5, ``w_c + 2 w_s + w_d = 1``)
 -----------------------------------------------------
-``w_c = 0.94, w_s = 0.02, w_d = 0.02``. He et al. weigh color against the
-spatial terms with colours in 0..255 and a unit spatial weight, i.e. one
-spatial unit is worth 1/255 of the colour range; in 0..1 colours with
-``w_c = 0.94, w_s = 0.02`` a spatial unit is worth 0.021 (about 5/255): a pair
-whose sample is twice as far as the nearest one must explain the colour about
-5 grey levels better to win, which keeps far samples out of a textured
-background without pinning every pixel to its nearest pair. ``w_d = 0.02``
-makes a 1 m depth disagreement cost as much as one spatial unit, a weak
-tie-breaker: the registered depth is the very thing that is misaligned near
-the contour, so it must not override the colours.
+``w_c = 0.972, w_s = 0.004, w_d = 0.02``. He et al. add the colour cost in
+0..255 units to unit-weight spatial costs, i.e. one spatial unit is worth
+1/255 of the colour range. With colours in 0..1, ``w_c / w_s = 243`` keeps
+that balance: a sample twice as far as the nearest one must explain the
+colour about one grey level better to win, so the colour fit decides and the
+spatial terms break ties (heavier spatial weights, tried on the benchmark
+population, pin pixels to nearby look-alike samples and lose accuracy).
+``w_d = 0.02`` makes a 1 m depth disagreement cost about 5 grey levels of
+colour misfit: a tie-breaker only, because the registered depth is the very
+thing that is misaligned near the contour.
 """
 from __future__ import annotations
 
@@ -330,7 +330,7 @@ def sample_match(problem: SampleMatchProblem, *, iterations: int = 10, beta: flo
 
 
 def global_sampling_matting(color: np.ndarray, trimap: np.ndarray, depth: np.ndarray | None = None, *,
-                            w_c: float = 0.94, w_s: float = 0.02, w_d: float = 0.02, iterations: int = 10,
+                            w_c: float = 0.972, w_s: float = 0.004, w_d: float = 0.02, iterations: int = 10,
                             beta: float = 0.5, seed: int = 0) -> MattingResult:
     """Alpha matte of the unknown band by global sampling with a depth cost (§3.3).
 

@@ -68,9 +68,12 @@ class SilhouetteParams:
         Half width in metres of the column band around the projected Head joint
         in which the contour's start (its topmost point) is searched.
     subpixel : bool
-        Move each contour pixel along its normal to the threshold crossing of
-        the smoothed alpha (not in the dissertation, whose contour is whole
-        pixels).
+        Move each contour pixel along its normal (at most 1.5 px) to the
+        threshold crossing of the smoothed alpha. Not in the dissertation,
+        whose contour is whole pixels (``subpixel=False`` gives exactly that);
+        on by default because pixel centres sit on average half a pixel inside
+        the 0.5 iso-line of the alpha, a quantisation bias the benchmark's
+        sub-pixel ground truth measures. Order, count and normals are unchanged.
     """
 
     shift_r: float = 4.0
@@ -80,8 +83,8 @@ class SilhouetteParams:
     second_person_fraction: float = 0.2
     max_hole_fraction: float = 0.02
     trimap_window: int = 7
-    w_c: float = 0.94
-    w_s: float = 0.02
+    w_c: float = 0.972
+    w_s: float = 0.004
     w_d: float = 0.02
     iterations: int = 10
     beta: float = 0.5
@@ -90,7 +93,7 @@ class SilhouetteParams:
     threshold: int = 127
     normal_step: int = 2
     head_halfwidth_m: float = 0.08
-    subpixel: bool = False
+    subpixel: bool = True
 
 
 @dataclasses.dataclass(frozen=True)

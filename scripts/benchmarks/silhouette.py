@@ -18,6 +18,7 @@ built here (:func:`synthetic_participant`).
 from __future__ import annotations
 
 import dataclasses
+import pathlib
 import time
 
 import cv2
@@ -31,6 +32,7 @@ from humanmodel_addon.core.capture import INFERRED, TRACKED, Calibration, Captur
 from humanmodel_addon.core.skeleton import JOINT_NAMES
 from humanmodel_addon.core.trimap import UNKNOWN
 
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 GOAL_MEAN_DIFF = 0.8
 GOAL_MAX_DIFF = 1.2
 GOAL_SECONDS = 1.0
@@ -202,15 +204,35 @@ def synthetic_participant(seed: int, *, size=(640, 480)):
     return capture, {"alpha": alpha, "contour": rc[:, ::-1].copy()}
 
 
+def _simulated(count: int, seed: int):
+    """The project simulator's population (``simulate_population``), with MakeHuman shapes when the wheel is cached."""
+    from humanmodel_addon.core import simulator
+    from humanmodel_addon.core.simulation.shape import WheelTargets, find_anny_wheel
+
+    wheel = find_anny_wheel(REPO_ROOT)
+    targets = WheelTargets(wheel) if wheel is not None else None
+    pop = simulator.simulate_population(seed, count, targets=targets)
+    return [(f"participant #{i + 1}", cap, {"alpha": truth.alpha, "contour": truth.contour})
+            for i, (cap, truth) in enumerate(pop)], (
+        f"simulator (`simulate_population(seed={seed}, count={count})`"
+        f"{', MakeHuman shapes' if targets is not None else ', template shape only'})")
+
+
 def participants(ctx):
-    """The benchmark population: (name, capture, truth) triples and a description of the source."""
+    """The benchmark population: ([(name, capture, truth)], description of the source).
+
+    The project's simulator (``humanmodel_addon/core/simulator.py``) with the
+    benchmark's fixed seed and count when it exists, else the synthetic
+    captures of :func:`synthetic_participant`.
+    """
     import importlib.util
 
     if importlib.util.find_spec("humanmodel_addon.core.simulator") is not None:
-        pass  # switched over in _simulated_participants once its API is known
-    return ctx.cached("silhouette_synthetic", lambda: [
+        return ctx.cached("silhouette_simulated", lambda: _simulated(PARTICIPANT_COUNT, PARTICIPANT_SEED))
+    people = ctx.cached("silhouette_synthetic", lambda: [
         (f"synthetic #{i + 1}", *synthetic_participant(PARTICIPANT_SEED * 1000 + i))
-        for i in range(PARTICIPANT_COUNT)]), "synthetic captures built in scripts/benchmarks/silhouette.py"
+        for i in range(PARTICIPANT_COUNT)])
+    return people, "synthetic captures built in scripts/benchmarks/silhouette.py (the simulator is missing)"
 
 
 # --------------------------------------------------------------------------- metrics
@@ -261,8 +283,12 @@ def run(ctx) -> Section:
         raw_alpha = s.rough_mask.astype(np.float32)
         alt = sil.SilhouetteParams(subpixel=not params.subpixel)
         _, _, alt_contour, _ = sil.contour_from_alpha(s.alpha, params=alt, head_xy=s.head_xy)
+        from skimage.measure import find_contours  # benchmark-only: an independent 0.5 iso-line of the true alpha
+
+        iso = max(find_contours(truth["alpha"], 0.5), key=len)[:, ::-1]
         rec = {
             "name": name,
+            "truth_check": contour_diff(iso, truth["contour"]),
             "ours_diff": contour_diff(s.contour, truth["contour"]),
             "ours_alt_diff": contour_diff(alt_contour, truth["contour"]),
             "raw_diff": contour_diff(_raw_contour(s.rough_mask), truth["contour"]),
@@ -279,7 +305,7 @@ def run(ctx) -> Section:
         table.append([name, rec["ours_diff"], rec["ours_alt_diff"], rec["raw_diff"], rec["cf_diff"],
                       rec["ours_sad_mse"][0], rec["raw_sad_mse"][0], rec["cf_sad_mse"][0],
                       rec["ours_sad_mse"][1], rec["raw_sad_mse"][1], rec["cf_sad_mse"][1],
-                      rec["ours_seconds"], rec["cf_seconds"]])
+                      rec["ours_seconds"], rec["cf_seconds"], rec["truth_check"]])
         print(f"[silhouette] {name}: diff ours {rec['ours_diff']:.3f} raw {rec['raw_diff']:.3f} "
               f"cf {rec['cf_diff']:.3f}; {ours_s:.3f} s vs cf {cf_s:.3f} s", flush=True)
 
@@ -301,7 +327,7 @@ def run(ctx) -> Section:
                   summary["cf_mean_diff"],
                   summary["ours_mean_sad"], summary["raw_mean_sad"], summary["cf_mean_sad"],
                   summary["ours_mean_mse"], summary["raw_mean_mse"], summary["cf_mean_mse"],
-                  summary["ours_mean_seconds"], summary["cf_mean_seconds"]])
+                  summary["ours_mean_seconds"], summary["cf_mean_seconds"], mean("truth_check")])
     goals = [
         ["mean Diff (ours), px", summary["ours_mean_diff"], f"<= {GOAL_MEAN_DIFF}",
          "met" if summary["ours_mean_diff"] <= GOAL_MEAN_DIFF else "NOT met"],
@@ -319,9 +345,12 @@ def run(ctx) -> Section:
           "Dissertation (real Kinect data): mean Diff 1.15 px.\n\n"
           + md_table(["participant", "Diff ours", f"Diff ours, subpixel={alt.subpixel}", "Diff raw mask",
                       "Diff pymatting cf",
-                      "SAD ours", "SAD raw", "SAD cf", "MSE ours", "MSE raw", "MSE cf", "s ours", "s cf"], table)
+                      "SAD ours", "SAD raw", "SAD cf", "MSE ours", "MSE raw", "MSE cf", "s ours", "s cf",
+                      "truth check"], table)
           + "\nDiff in pixels (§6.3.1); SAD (/1000) and MSE over the trimap's unknown band, alpha 0..1; "
             "time: ours = trimap + matting + post-process, cf = `pymatting.estimate_alpha_cf` alone "
-            "(after a JIT warm-up).\n\n"
+            "(after a JIT warm-up). *Truth check*: Diff from an independent 0.5 iso-line of the true alpha "
+            "(scikit-image marching squares) to the true contour; it should be ~0, a larger value means the "
+            "ground-truth contour misses part of the silhouette.\n\n"
           + md_table(["goal", "measured", "target", "status"], goals))
     return Section(name="silhouette", rows=rows, markdown=md)
