@@ -149,3 +149,36 @@ def test_simulator_compact_alpha_round_trip(simulated, tmp_path):
     folder = write_participant(tmp_path / "c", capture, truth, compact=True)
     assert not (folder / "truth" / "alpha.npy").exists()
     assert np.array_equal(load_truth(folder).alpha, truth.alpha)
+
+
+def test_simulator_committed_sample_loads():
+    import pathlib
+
+    sample = pathlib.Path(__file__).resolve().parents[2] / "humanmodel_addon" / "data" / "sample_capture"
+    capture = load_capture(sample)
+    truth = load_truth(sample)
+    validate_capture(capture)
+    assert truth.alpha.shape == capture.color.shape[:2]
+    assert np.allclose(_bilinear(truth.alpha.astype(np.float64), truth.contour), 0.5, atol=1e-6)
+    size = sum(p.stat().st_size for p in sample.rglob("*") if p.is_file())
+    assert size < 2_000_000
+
+
+def test_simulator_makehuman_shapes_differ():
+    from humanmodel_addon.core.simulation.shape import WheelTargets, find_anny_wheel, shape_offsets
+    from humanmodel_addon.core.template import load_template
+
+    wheel = find_anny_wheel()
+    if wheel is None:
+        pytest.skip("anny wheel not cached (.cache/anny); fetch it with scripts/build_template.py")
+    tpl = load_template()
+    targets = WheelTargets(wheel)
+    thin = tpl.vertices + shape_offsets(MacroSliders(gender=0.0, weight=0.1, muscle=0.3), targets, tpl.n_vertices)
+    heavy = tpl.vertices + shape_offsets(MacroSliders(gender=1.0, weight=1.0, muscle=0.7), targets, tpl.n_vertices)
+    # Waist depth (front-to-back extent of the torso band) is clearly larger for the heavy male.
+    def depth_at(v, frac):
+        z = v[:, 2] - v[:, 2].min()
+        band = np.abs(z - frac * z.max()) < 0.02
+        band &= np.abs(v[:, 0]) < 0.2
+        return np.ptp(v[band, 1])
+    assert depth_at(heavy, 0.6) > 1.15 * depth_at(thin, 0.6)
