@@ -96,8 +96,22 @@ class CurveParams:
     pass2_intercept, pass2_slope : float
         Second pass: on a curve if β ≥ 26.1 + 0.93 α (degrees).
     close_gap : int
-        A candidate nearer than this many indices to a neighbour corner is
-        judged by the angle with its adjacent points only (3).
+        First pass only: a candidate nearer than this many indices to a
+        neighbour corner is judged by the angle with its adjacent points
+        only (3, "less than three").
+    close_shift_fraction : float
+        First pass only: a neighbour corner, or the stroke end standing in for
+        one, at most ``shift × this`` indices away is also "too close to tell
+        the difference between the angles α and β" (0.5). Reading: the
+        dissertation's "less than three" can never hold here, since sharp
+        noise avoidance (§4.3.6) has already merged corners two or fewer
+        indices apart; the special case's stated reason is what is kept.
+        With an arm clipped to k ≤ shift/2 points, β's point on that side
+        sits at k/3 ≤ 2 indices, where hand jitter rivals the bend, and α
+        spans too little of the curve for the lines of §4.3.9, which were
+        fitted with full 12-point arms: on a circle β ≈ 180 − (180 − α)/3
+        for any shift, which meets the second-pass line only for α ≤ 157°
+        (a turn of 46° or more between A and B). 0 gives the literal rule.
     close_angle_deg : float
         That angle above which a close candidate is false. Reading: the
         dissertation gives no value; the 135° of the S-shape test is reused.
@@ -123,6 +137,7 @@ class CurveParams:
     pass2_intercept: float = 26.1
     pass2_slope: float = 0.93
     close_gap: int = 3
+    close_shift_fraction: float = 0.5
     close_angle_deg: float = 135.0
     s_shape_angle_deg: float = 135.0
     s_shape_line_threshold: float = 0.975
@@ -611,8 +626,15 @@ def _self_intersects(pts: np.ndarray, c: int, left: int, right: int, near_l: int
 def _on_curve(s: _Stroke, a: int, c: int, b: int, second_pass: bool, cp: CurveParams) -> bool:
     """True when candidate c (between corners a and b) lies on a curve."""
     pts = s.pts
-    if min(c - a, b - c) < cp.close_gap:
-        # Special case: neighbours too close for α and β to differ.
+    gap = min(c - a, b - c)
+    if not second_pass and (gap < cp.close_gap or gap <= cp.shift * cp.close_shift_fraction):
+        # §4.3.7 special case, first pass only: neighbours too close for α
+        # and β to differ, so only the angle with the adjacent points counts.
+        # Reading: the stroke's end corner is a neighbour like any other (a
+        # candidate a few points from an end has as little room as one next
+        # to a corner); the threshold is in CurveParams.close_shift_fraction.
+        # In the second pass such a candidate (one with a sharp adjacent
+        # angle) takes the general test with the shift cut to the gap.
         return _angle(pts, c - 1, c, c + 1) > cp.close_angle_deg
     # Reading: each side's shift is limited by its own neighbour corner
     # ("... and do the same for the corner C_{i+1}"), so A and B need not be
