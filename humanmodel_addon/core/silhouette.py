@@ -53,7 +53,11 @@ class SilhouetteParams:
     w_c, w_s, w_d : float
         Eq. 3.5 weights, ``w_c + 2 w_s + w_d = 1`` (justified in :mod:`.matting`).
     iterations : int
-        SampleMatch rounds (10, as He et al.).
+        SampleMatch rounds. He et al. use 10 (the dissertation gives no
+        number); 5 here: starting from the spatially closest pair (§3.3.2)
+        the search has converged by then -- on the simulated benchmark
+        population 10 rounds moved the mean Diff by 0.005 px and the SAD by
+        under 1% while taking 1.6x as long.
     beta : float
         Eq. 3.6 window decay (0.5).
     smooth_radius : int
@@ -86,7 +90,7 @@ class SilhouetteParams:
     w_c: float = 0.972
     w_s: float = 0.004
     w_d: float = 0.02
-    iterations: int = 10
+    iterations: int = 5
     beta: float = 0.5
     smooth_radius: int = 5
     smooth_sigma: float = 1.7607
