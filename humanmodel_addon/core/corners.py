@@ -103,9 +103,10 @@ class CurveParams:
         First pass only: a neighbour corner, or the stroke end standing in for
         one, at most ``shift × this`` indices away is also "too close to tell
         the difference between the angles α and β" (0.5). Reading: the
-        dissertation's "less than three" can never hold here, since sharp
+        dissertation's "less than three" never holds in IStraw, since sharp
         noise avoidance (§4.3.6) has already merged corners two or fewer
-        indices apart; the special case's stated reason is what is kept.
+        indices apart (it can in ShortStraw+C, which has no §4.3.6); the
+        special case's stated reason is what is kept.
         With an arm clipped to k ≤ shift/2 points, β's point on that side
         sits at k/3 ≤ 2 indices, where hand jitter rivals the bend, and α
         spans too little of the curve for the lines of §4.3.9, which were
