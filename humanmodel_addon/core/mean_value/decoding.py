@@ -1,0 +1,192 @@
+"""Decoding: least squares of eq. 3.21 by Gauss-Newton with line search, vertex splits, Gauss-Seidel.
+
+All sums and Jacobians are vectorised over rings (see :mod:`.kernels`); the only
+Python loops run over solver iterations, hierarchy rounds and colour classes.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import kernels
+from .hierarchy import RingSet
+
+
+class Objective:
+    """G(V') of eq. 3.21 for one ring set, with the non-anchor vertices ``free`` as unknowns.
+
+    Parameters
+    ----------
+    rs : RingSet
+        The encoded rings; residuals run over all its owners (anchors included).
+    free : (V,) bool
+        Unknown vertices.
+    """
+
+    def __init__(self, rs: RingSet, free: np.ndarray):
+        self.rs = rs
+        self.layout = kernels.ring_layout(rs.ptr)
+        self.free_idx = np.nonzero(free)[0]
+        col = np.full(free.size, -1, dtype=np.int64)
+        col[self.free_idx] = np.arange(self.free_idx.size)
+        seg = self.layout[0]
+        ent = np.nonzero(col[rs.ring] >= 0)[0]
+        self._ent = ent
+        tri = np.arange(3)
+        rows_b = (3 * seg[ent])[:, None, None] + tri[None, :, None] + 0 * tri[None, None, :]
+        cols_b = (3 * col[rs.ring[ent]])[:, None, None] + 0 * tri[None, :, None] + tri[None, None, :]
+        diag_rows = np.nonzero(col[rs.owners] >= 0)[0]
+        rows_d = (3 * diag_rows)[:, None] + tri
+        cols_d = (3 * col[rs.owners[diag_rows]])[:, None] + tri
+        rows = np.concatenate([rows_b.ravel(), rows_d.ravel()])
+        cols = np.concatenate([cols_b.ravel(), cols_d.ravel()])
+        self._n_diag = rows_d.size
+        self._shape = (3 * rs.owners.size, 3 * self.free_idx.size)
+        # Fix the CSR pattern once; each iteration only refills the values.
+        order = np.lexsort((cols, rows))
+        self._order = order
+        self._indices = cols[order].astype(np.int32)
+        counts = np.bincount(rows, minlength=self._shape[0])
+        self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+
+    def residual(self, X: np.ndarray) -> np.ndarray:
+        """r_i = v_i - F_i(V) for every owner, (n, 3)."""
+        rs = self.rs
+        return X[rs.owners] - kernels.evaluate(X, rs.owners, rs.ptr, rs.ring, rs.w, rs.b, layout=self.layout)
+
+    def value(self, X: np.ndarray) -> float:
+        r = self.residual(X)
+        return 0.5 * float(np.einsum("ij,ij->", r, r))
+
+    def linearise(self, X: np.ndarray):
+        """Residual and the sparse Jacobian dr/dV' = (I' - dF)[:, free] (eq. 3.23)."""
+        rs = self.rs
+        F, blocks = kernels.evaluate(X, rs.owners, rs.ptr, rs.ring, rs.w, rs.b, jacobian=True, layout=self.layout)
+        data = np.concatenate([-blocks[self._ent].ravel(), np.ones(self._n_diag)])[self._order]
+        J = sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
+        return X[rs.owners] - F, J
+
+
+def line_search(obj: Objective, X, step, g0, *, halvings: int):
+    """Bisection line search on alpha in {1, 1/2, ...}; returns (X, G, alpha), alpha 0 if none helps."""
+    for k in range(halvings + 1):
+        alpha = 0.5 ** k
+        Xt = X.copy()
+        Xt[obj.free_idx] += alpha * step
+        gt = obj.value(Xt)
+        if gt < g0:
+            return Xt, gt, alpha
+    return X, g0, 0.0
+
+
+def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_tol: float,
+                 halvings: int, direct: bool = False, history: list | None = None, tol: float = 0.0):
+    """Gauss-Newton iterations H delta = -J (eq. 3.24–3.25) with bisection line search.
+
+    The linear system is solved by conjugate gradients (as in the dissertation),
+    warm-started at zero and capped at ``cg_iterations``; ``direct=True`` uses a
+    sparse LU factorisation instead.
+    """
+    g = obj.value(X)
+    for _ in range(iterations):
+        if g <= tol:
+            break
+        r, J = obj.linearise(X)
+        grad = J.T @ r.ravel()
+        H = (J.T @ J).tocsr()
+        if direct:
+            delta = spla.spsolve(H.tocsc(), -grad)
+        else:
+            diag = H.diagonal()
+            M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
+            delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)
+        X, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings)
+        if history is not None:
+            history.append(g_new)
+        if alpha == 0.0:
+            break
+        g = g_new
+    return X, g
+
+
+def colour_classes(rs: RingSet, free: np.ndarray, n_vertices: int, seed: int = 0) -> list[np.ndarray]:
+    """Split the free vertices into classes whose members share no residual (eq. 3.22 couples them).
+
+    Two vertices conflict when some residual r_j depends on both (each is j or in
+    ring(j)). Greedy vectorised colouring by random priorities (Luby-style).
+    """
+    seg = kernels.ring_layout(rs.ptr)[0]
+    rows = np.concatenate([seg, np.arange(rs.owners.size)])
+    cols = np.concatenate([rs.ring, rs.owners])
+    inc = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(rs.owners.size, n_vertices))
+    conflict = (inc.T @ inc).tocoo()
+    off = conflict.row != conflict.col
+    ci, cj = conflict.row[off], conflict.col[off]
+    rng = np.random.default_rng(seed)
+    prio = rng.permutation(n_vertices).astype(np.float64)
+    left = free.copy()
+    classes = []
+    while left.any():
+        p = np.where(left, prio, -1.0)
+        # a vertex joins when it beats every uncoloured vertex it conflicts with
+        nb_max = np.full(n_vertices, -1.0)
+        np.maximum.at(nb_max, ci, p[cj])
+        pick = left & (p > nb_max)
+        classes.append(np.nonzero(pick)[0])
+        left &= ~pick
+    return classes
+
+
+def gauss_seidel(obj: Objective, X, classes, *, sweeps: int, halvings: int, history: list | None = None):
+    """Block Gauss-Seidel on eq. 3.22 = 0: each vertex takes its own 3x3 Gauss-Newton step.
+
+    Members of one colour class are independent, so a class moves at once; the
+    update of a class is accepted with a bisection line search so G never rises.
+    """
+    rs = obj.rs
+    seg = obj.layout[0]
+    g = obj.value(X)
+    owner_of = np.full(X.shape[0], -1, dtype=np.int64)
+    owner_of[rs.owners] = np.arange(rs.owners.size)
+    for _ in range(sweeps):
+        for cls in classes:
+            F, blocks = kernels.evaluate(X, rs.owners, rs.ptr, rs.ring, rs.w, rs.b, jacobian=True,
+                                         layout=obj.layout)
+            r = X[rs.owners] - F
+            in_cls = np.zeros(X.shape[0], dtype=bool)
+            in_cls[cls] = True
+            ent = np.nonzero(in_cls[rs.ring])[0]
+            # gradient of eq. 3.22 and the 3x3 Gauss-Newton block for every member
+            grad = np.zeros((X.shape[0], 3))
+            Hd = np.zeros((X.shape[0], 3, 3))
+            own = owner_of[cls]
+            has = own >= 0
+            grad[cls[has]] += r[own[has]]
+            Hd[cls] += np.eye(3)
+            np.add.at(grad, rs.ring[ent], -np.einsum("eji,ej->ei", blocks[ent], r[seg[ent]]))
+            np.add.at(Hd, rs.ring[ent], np.einsum("eji,ejk->eik", blocks[ent], blocks[ent]))
+            step = -np.linalg.solve(Hd[cls], grad[cls][:, :, None])[:, :, 0]
+            for k in range(halvings + 1):
+                Xt = X.copy()
+                Xt[cls] += 0.5 ** k * step
+                gt = obj.value(Xt)
+                if gt < g:
+                    X, g = Xt, gt
+                    break
+        if history is not None:
+            history.append(g)
+    return X, g
+
+
+def similarity_fit(src: np.ndarray, dst: np.ndarray):
+    """Least-squares similarity dst ~ s R src + t (Umeyama); returns (s, R, t)."""
+    mu_s, mu_d = src.mean(axis=0), dst.mean(axis=0)
+    A, B = src - mu_s, dst - mu_d
+    U, S, Vt = np.linalg.svd(B.T @ A)
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U @ Vt)) or 1.0
+    R = U @ D @ Vt
+    var = float(np.einsum("ij,ij->", A, A))
+    s = float(np.trace(np.diag(S) @ D)) / var if var > 0 else 1.0
+    return s, R, mu_d - s * (R @ mu_s)
