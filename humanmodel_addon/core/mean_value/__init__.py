@@ -62,8 +62,13 @@ class MeanValueParams:
         Gauss-Newton steps of the "flat" schedule (9).
     cg_iterations, cg_tol : int, float
         Conjugate-gradient cap and relative tolerance for eq. 3.25.
+    direct : bool
+        Solve eq. 3.25 by sparse LU instead of conjugate gradients.
     halvings : int
         Bisection steps of the line search.
+    g_tol : float
+        Stop a Gauss-Newton run once G <= (g_tol * mesh size)^2: the residual
+        is then at rounding level.
     """
 
     round_fraction: float = 0.03
@@ -75,8 +80,10 @@ class MeanValueParams:
     final_gn_iterations: int = 3
     flat_iterations: int = 9
     cg_iterations: int = 200
+    direct: bool = False
     cg_tol: float = 1e-8
     halvings: int = 12
+    g_tol: float = 1e-13
 
     def __post_init__(self):
         if self.schedule not in ("dissertation", "fast", "flat"):
@@ -235,7 +242,21 @@ def encode(vertices, face_vertex_counts, face_vertices, anchor_indices, *,
     rounds, base_present = hierarchy.build(X, counts, corners, anchors, round_fraction=params.round_fraction,
                                            angle_weight=params.angle_weight,
                                            min_round=max(1, int(params.min_round_fraction * V)))
-    ck = [rs for rs, _ in rounds]
+    # Intermediate meshes keep only the rows that depend on an unknown: a residual
+    # whose vertex and ring are all anchors is a constant of G and has no gradient.
+    is_free = np.ones(V, dtype=bool)
+    is_free[anchors] = False
+    ck, removed = [], []
+    for rs, rows in rounds:
+        seg = kernels.ring_layout(rs.ptr)[0]
+        live = is_free[rs.owners].copy()
+        np.logical_or.at(live, seg, is_free[rs.ring])
+        keep = np.nonzero(live)[0]
+        new_row = np.full(rs.owners.size, -1, dtype=np.int64)
+        new_row[keep] = np.arange(keep.size)
+        ck.append(rs.subset(keep))
+        removed.append(new_row[rows])
+    rounds = list(zip(ck, removed))
     ck_ptr = np.concatenate([[0], np.cumsum([rs.owners.size for rs in ck])]).astype(np.int64)
     ck_ent_ptr = np.concatenate([[0], np.cumsum([rs.ring.size for rs in ck])]).astype(np.int64)
     cat = (lambda xs, dt: np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt))
@@ -253,10 +274,10 @@ def encode(vertices, face_vertex_counts, face_vertices, anchor_indices, *,
 
 
 def save_encoding(enc: Encoding, path) -> None:
-    """Write the encoding to an ``.npz`` file (no pickle; compressed)."""
+    """Write the encoding to an ``.npz`` file (no pickle; uncompressed, since zlib would cost seconds)."""
     arrays = {f.name: getattr(enc, f.name) for f in dataclasses.fields(enc) if f.name != "mesh_hash"}
     tmp = os.fspath(path) + ".tmp.npz"
-    np.savez_compressed(tmp, mesh_hash=np.array(enc.mesh_hash), format=np.array(CACHE_FORMAT), **arrays)
+    np.savez(tmp, mesh_hash=np.array(enc.mesh_hash), format=np.array(CACHE_FORMAT), **arrays)
     os.replace(tmp, path)
 
 
@@ -323,6 +344,8 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
     timings = {"setup": 0.0, "splits": 0.0, "intermediate": 0.0, "final": 0.0}
     history: list = []
     full_obj = decoding.Objective(enc.full_rings(), free)
+    size = float(np.ptp(enc.vertices, axis=0).max())
+    tol = (params.g_tol * size) ** 2
     if params.schedule == "flat":
         X = enc.vertices.copy()                      # the template's own coordinates as the first guess
         X[enc.anchor_indices] = A
@@ -331,7 +354,7 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
         hist: list = []
         X, g = decoding.gauss_newton(full_obj, X, iterations=params.flat_iterations,
                                      cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                     halvings=params.halvings, history=hist)
+                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct)
         history += [("final", v) for v in hist]
         timings["final"] = time.perf_counter() - t1
         return DecodeResult(X, g, history, timings)
@@ -354,7 +377,7 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
             hist = []
             X, _ = decoding.gauss_newton(obj, X, iterations=params.gn_iterations,
                                          cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                         halvings=params.halvings, history=hist)
+                                         halvings=params.halvings, history=hist, tol=tol, direct=params.direct)
             history += [(f"round {rnd}", v) for v in hist]
             timings["intermediate"] += time.perf_counter() - t1
     t1 = time.perf_counter()
@@ -366,7 +389,7 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
     else:
         X, g = decoding.gauss_newton(full_obj, X, iterations=params.final_gn_iterations,
                                      cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                     halvings=params.halvings, history=hist)
+                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct)
     history += [("final", v) for v in hist]
     timings["final"] = time.perf_counter() - t1
     return DecodeResult(X, full_obj.value(X), history, timings)

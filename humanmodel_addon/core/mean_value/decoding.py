@@ -86,18 +86,25 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
 
     The linear system is solved by conjugate gradients (as in the dissertation),
     warm-started at zero and capped at ``cg_iterations``; ``direct=True`` uses a
-    sparse LU factorisation instead.
+    sparse LU factorisation of the first step's H, reused by the later steps.
     """
     g = obj.value(X)
+    lu = None
     for _ in range(iterations):
         if g <= tol:
             break
         r, J = obj.linearise(X)
         grad = J.T @ r.ravel()
-        H = (J.T @ J).tocsr()
-        if direct:
-            delta = spla.spsolve(H.tocsc(), -grad)
+        if direct and lu is not None:
+            # Later steps reuse the first factorisation (a chord step): exact gradient,
+            # Hessian from the first linearisation; still a descent direction.
+            delta = lu.solve(-grad)
+        elif direct:
+            H = (J.T @ J).tocsc()
+            lu = spla.splu(H, permc_spec="MMD_AT_PLUS_A")
+            delta = lu.solve(-grad)
         else:
+            H = (J.T @ J).tocsr()
             diag = H.diagonal()
             M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
             delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)

@@ -64,8 +64,20 @@ def encode_mesh(X, counts, corners, *, strict: bool, allow_isolated: bool = Fals
     return rs, rings, ok
 
 
-def _collapse_costs(X, rs: RingSet, closed, edge_mask, *, angle_weight, scale):
-    """Cost of every half-edge collapse r -> ring entry (inf when it would fold or degenerate)."""
+def _collapse_costs(X, rs: RingSet, closed, edge_mask, candidate, *, angle_weight, scale):
+    """Cost of every half-edge collapse r -> ring entry (inf when it would fold or degenerate).
+
+    Only rows with ``candidate`` true are evaluated; the rest cost inf.
+    """
+    full_size = rs.ring.size
+    rows = np.nonzero(candidate)[0]
+    if rows.size == 0:
+        return np.full(full_size, np.inf)
+    sub = rs.subset(rows)
+    ent_map = np.repeat(rs.ptr[rows], np.diff(sub.ptr)) + (np.arange(sub.ring.size) - np.repeat(sub.ptr[:-1], np.diff(sub.ptr)))
+    edge_mask = edge_mask[ent_map]
+    closed = closed[rows]
+    rs = sub
     seg, succ, pred, last = kernels.ring_layout(rs.ptr)
     lens = np.diff(rs.ptr)
     r_pos = X[rs.owners][seg]
@@ -90,10 +102,9 @@ def _collapse_costs(X, rs: RingSet, closed, edge_mask, *, angle_weight, scale):
         return np.arccos(np.clip(cs, -1, 1))
     tri_min = np.minimum(np.minimum(angle(a, c, u), angle(u, c, a)), angle(a, u, c))
     tri_min = np.where(touches, np.pi, tri_min)
-    bad = np.zeros(seg.size, dtype=bool)
-    np.logical_or.at(bad, pe, flip | (tri_min < np.deg2rad(1.0)))
-    min_angle = np.full(seg.size, np.pi)
-    np.minimum.at(min_angle, pe, tri_min)
+    starts = np.cumsum(L) - L                           # pairs are grouped by candidate entry
+    bad = np.logical_or.reduceat(flip | (tri_min < np.deg2rad(1.0)), starts)
+    min_angle = np.minimum.reduceat(tri_min, starts)
     vol = np.abs(np.einsum("ij,ij->i", P - r_pos, S[seg])) / 6.0
     cost = np.cbrt(vol) / scale + angle_weight * np.maximum(0.0, 1.0 - min_angle / (np.pi / 3))
     cost = np.where(bad | ~edge_mask, np.inf, cost)
@@ -101,7 +112,9 @@ def _collapse_costs(X, rs: RingSet, closed, edge_mask, *, angle_weight, scale):
     pos = np.arange(seg.size) - rs.ptr[seg]
     on_boundary_edge = (pos == 0) | (pos == lens[seg] - 1)
     cost = np.where(~closed[seg] & ~on_boundary_edge, np.inf, cost)
-    return cost
+    out = np.full(full_size, np.inf)
+    out[ent_map] = cost
+    return out
 
 
 def _vertex_faces(n_vertices, counts, corners):
@@ -132,16 +145,18 @@ def build(X, counts, corners, anchors, *, round_fraction: float, angle_weight: f
     rounds = []
     while True:
         rs, rings, ok = encode_mesh(X, counts, corners, strict=False, allow_isolated=True)
+        # A ring that degenerates in a coarse mesh is left out of that mesh's G and
+        # its vertex is not collapsed in this round.
+        rs = rs.subset(np.nonzero(ok)[0])
+        ok = np.ones(rs.owners.size, dtype=bool)
         closed_local = rings.closed[rs.owners]
         seg = kernels.ring_layout(rs.ptr)[0]
         nxt, prv = topology.corner_neighbours(counts, corners)
         key = np.unique(np.concatenate([corners * V + nxt, nxt * V + corners]))
         ekey = rs.owners[seg] * V + rs.ring
         edge_mask = key[np.minimum(np.searchsorted(key, ekey), key.size - 1)] == ekey
-        cost = _collapse_costs(X, rs, closed_local, edge_mask, angle_weight=angle_weight, scale=scale)
-        cand = ok[seg] & ~is_anchor[rs.owners][seg]
-        # Targets must themselves be encodable in the next mesh; anchors are fine targets.
-        cost = np.where(cand, cost, np.inf)
+        cand_rows = ok & ~is_anchor[rs.owners]
+        cost = _collapse_costs(X, rs, closed_local, edge_mask, cand_rows, angle_weight=angle_weight, scale=scale)
         best = np.full(rs.owners.size, np.inf)
         np.minimum.at(best, seg, cost)
         rows = np.nonzero(np.isfinite(best))[0]

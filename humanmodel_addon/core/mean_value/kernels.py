@@ -152,9 +152,11 @@ def encode_rings(X: np.ndarray, owners: np.ndarray, ptr: np.ndarray, ring: np.nd
 def _restore_linear_precision(w, D, n, ptr, seg, rows, scale):
     """Smallest change of w on open rings so that sum w = 1 and sum w D = 0."""
     # In-plane frame per ring; D is already in the plane.
-    helper = np.where(np.abs(n[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
-    e1 = np.cross(n, helper)
-    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    nr = n[rows]
+    helper = np.where(np.abs(nr[:, [0]]) < 0.9, np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]]))
+    e1 = np.zeros_like(n)
+    e1[rows] = np.cross(nr, helper)
+    e1[rows] /= np.linalg.norm(e1[rows], axis=1)[:, None]
     e2 = np.cross(n, e1)
     sel = np.isin(seg, rows)
     ent = np.nonzero(sel)[0]
