@@ -52,15 +52,26 @@ class RingSet:
         return RingSet(self.owners[rows], ptr, self.ring[ent], self.w[ent], self.b[ent])
 
 
-def encode_mesh(X, counts, corners, *, strict: bool, allow_isolated: bool = False):
-    """Encode every vertex that has faces; return (RingSet of the valid rings, Rings, valid mask)."""
+def encode_mesh(X, counts, corners, *, strict: bool, allow_isolated: bool = False, free=None):
+    """Encode every vertex that has faces; return (RingSet, Rings, valid mask).
+
+    With ``free`` (V,) bool, only rings that depend on a free vertex (the vertex
+    or a neighbour is free) are encoded: the others are constants of G.
+    """
     rings = topology.build_rings(X.shape[0], counts, corners, allow_isolated=allow_isolated)
     lens = np.diff(rings.ptr)
-    owners = np.nonzero(lens > 0)[0]
-    ptr = np.zeros(owners.size + 1, dtype=np.int64)
-    ptr[1:] = np.cumsum(lens[owners])
-    w, b, ok = kernels.encode_rings(X, owners, ptr, rings.idx, rings.closed[owners], strict=strict)
-    rs = RingSet(owners, ptr, rings.idx, w, b)
+    use = lens > 0
+    if free is not None:
+        own = np.repeat(np.arange(X.shape[0]), lens)
+        dep = free.copy()
+        np.logical_or.at(dep, own, free[rings.idx])
+        use &= dep
+    owners = np.nonzero(use)[0]
+    full = RingSet(np.arange(X.shape[0]), rings.ptr, rings.idx, rings.idx * 0.0, rings.idx * 0.0)
+    sub = full.subset(owners) if free is not None else RingSet(owners, np.concatenate([[0], np.cumsum(lens[owners])]),
+                                                               rings.idx, None, None)
+    w, b, ok = kernels.encode_rings(X, owners, sub.ptr, sub.ring, rings.closed[owners], strict=strict)
+    rs = RingSet(owners, sub.ptr, sub.ring, w, b)
     return rs, rings, ok
 
 
@@ -144,7 +155,7 @@ def build(X, counts, corners, anchors, *, round_fraction: float, angle_weight: f
     scale = float(np.mean(np.linalg.norm(X[corners] - X[topology.corner_neighbours(counts, corners)[0]], axis=1)))
     rounds = []
     while True:
-        rs, rings, ok = encode_mesh(X, counts, corners, strict=False, allow_isolated=True)
+        rs, rings, ok = encode_mesh(X, counts, corners, strict=False, allow_isolated=True, free=~is_anchor)
         # A ring that degenerates in a coarse mesh is left out of that mesh's G and
         # its vertex is not collapsed in this round.
         rs = rs.subset(np.nonzero(ok)[0])
