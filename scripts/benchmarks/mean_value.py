@@ -15,15 +15,16 @@ import numpy as np
 from benchmarks.common import PARTICIPANT_COUNT, PARTICIPANT_SEED, Section, md_table, timed
 
 from humanmodel_addon.core import mean_value as mv
+from humanmodel_addon.core.mean_value import decoding
 
 #: Schedules compared. "fast" is the schedule this engine recommends; "dissertation"
 #: is §3.5.4 literally (GN x7 after every 3% of splits, 4 Gauss-Seidel sweeps);
 #: "flat" is the non-hierarchical Gauss-Newton from the template's coordinates.
-FAST = mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=3)
-FLAT = mv.MeanValueParams(schedule="flat", direct=True, flat_iterations=9)
+FAST = mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=4, refactor_steps=2)
+FLAT = mv.MeanValueParams(schedule="flat", direct=True, reuse_factorisation=False, flat_iterations=9)
 DISSERTATION = mv.MeanValueParams(schedule="dissertation")
 #: The literal schedule takes tens of seconds per participant: run it on this many.
-DISSERTATION_PARTICIPANTS = 1
+DISSERTATION_PARTICIPANTS = 3
 
 
 def template_anchors(repo_root, V, counts, corners):
@@ -34,9 +35,8 @@ def template_anchors(repo_root, V, counts, corners):
             with np.load(path, allow_pickle=False) as z:
                 keys = [k for k in z.files if (k.startswith("edge_") and not k.startswith("edge_contour"))
                         or k.startswith("end_")]
-                ok = "mesh_hash" not in z.files or True
-                idx = np.unique(np.concatenate([z[k] for k in keys])) if keys and ok else None
-            if idx is not None and idx.size >= 3:
+                idx = np.unique(np.concatenate([z[k] for k in keys])) if keys else None
+            if idx is not None and idx.size >= 3 and idx.max() < V.shape[0]:
                 return idx.astype(np.int64), f"templates/human_template.anchors.npz ({len(keys)} edge/end groups)"
         except (OSError, ValueError, KeyError):
             pass
@@ -125,7 +125,6 @@ def run(ctx) -> Section:
     tris = _triangulate(counts, corners)
     free = np.ones(V.shape[0], bool)
     free[anchors] = False
-    from humanmodel_addon.core.mean_value import decoding
     G_full = decoding.Objective(enc.full_rings(), free)
     people = pseudo_participants(V, anchors)
     table = []
@@ -151,10 +150,16 @@ def run(ctx) -> Section:
     fs = [p["fast_s"] for p in per]
     rows["fast_decode_s_median"] = float(np.median(fs))
     rows["fast_decode_s_max"] = float(np.max(fs))
+    dis = [p for p in per if "dissertation_G" in p]
+    rows["fast_G_le_dissertation_G"] = bool(all(p["fast_G"] <= p["dissertation_G"] for p in dis))
     rows["fast_G_le_flat_G_all"] = bool(all(p["fast_G"] <= p["flat_G"] * (1 + 1e-9) for p in per))
+    rows["fast_over_flat_G_max"] = float(max(p["fast_G"] / p["flat_G"] for p in per))
     goal = [["encoding (s)", t_encode, "<= 5"],
             ["decode, fast schedule, median / max over 10 (s)", f"{np.median(fs):.3f} / {np.max(fs):.3f}", "<= 1"],
             ["G(V') fast <= G(V') flat GN (within 1e-9 rel.) for all 10", str(rows["fast_G_le_flat_G_all"]), "True"],
+            ["max over 10 of G(V') fast / G(V') flat GN", rows["fast_over_flat_G_max"], "<= 1"],
+            [f"G(V') fast <= G(V') dissertation schedule, participants 0-{len(dis) - 1}",
+             str(rows["fast_G_le_dissertation_G"]), "True (required for a different schedule)"],
             ["unchanged anchors: max error / mesh size", rows["unchanged_max_err_rel"], "<= 1e-9"],
             ["similarity anchors: max deviation / mesh size", rows["similarity_max_dev_rel"], "<= 1e-6"]]
     md = (f"Template: {V.shape[0]} vertices, {counts.size} faces; {anchors.size} anchors from {anchor_source}. "
@@ -163,10 +168,10 @@ def run(ctx) -> Section:
           "**Targets are SYNTHETIC** (smooth anchor displacements, seed "
           f"{PARTICIPANT_SEED}) until the reshaping issue provides contour-matched targets.\n\n"
           + md_table(["measure", "measured", "goal"], goal)
-          + "\nSchedules: fast = splits then 3 chord Gauss-Newton steps (one sparse LU); flat = 9 Gauss-Newton "
-          "steps from the template's coordinates, no hierarchy; dissertation = GN x7 after every 3% of splits "
-          f"then 4 Gauss-Seidel sweeps (CG solves; run on {DISSERTATION_PARTICIPANTS} participant); ARAP = "
-          "libigl 2.5.1 ARAP (spokes-and-rims, 10 iterations) of the same anchors on the triangulated mesh. "
+          + "\nSchedules: fast = splits then 4 Gauss-Newton steps (sparse LU at steps 1-2, steps 3-4 reuse it); flat = 9 Gauss-Newton "
+          "steps (sparse LU refactored every step) from the template's coordinates, no hierarchy; dissertation = GN x7 after every 3% of splits "
+          f"then 4 Gauss-Seidel sweeps (CG solves; run on the first {DISSERTATION_PARTICIPANTS} participants); ARAP = "
+          "libigl 2.5.1 ARAP (default energy, 10 iterations) of the same anchors on the triangulated mesh. "
           "'angle change' = RMS change (degrees) of the angle between each edge and its vertex's "
           "projection-plane normal, measured by re-encoding the result.\n\n"
           + md_table(["#", "targets", "fast s", "fast G", "flat s", "flat G", "diss. s", "diss. G", "ARAP s",

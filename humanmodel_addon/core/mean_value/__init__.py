@@ -64,6 +64,12 @@ class MeanValueParams:
         Conjugate-gradient cap and relative tolerance for eq. 3.25.
     direct : bool
         Solve eq. 3.25 by sparse LU instead of conjugate gradients.
+    reuse_factorisation : bool
+        With ``direct``, factor H once per Gauss-Newton run and reuse it
+        (chord steps); False refactors at every step.
+    refactor_steps : int
+        With ``reuse_factorisation``, the first this many steps refactor H; the
+        later ones reuse the last factors.
     halvings : int
         Bisection steps of the line search.
     g_tol : float
@@ -81,6 +87,8 @@ class MeanValueParams:
     flat_iterations: int = 9
     cg_iterations: int = 200
     direct: bool = False
+    reuse_factorisation: bool = True
+    refactor_steps: int = 1
     cg_tol: float = 1e-8
     halvings: int = 12
     g_tol: float = 1e-13
@@ -354,7 +362,9 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
         hist: list = []
         X, g = decoding.gauss_newton(full_obj, X, iterations=params.flat_iterations,
                                      cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct)
+                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
+                                     reuse_factorisation=params.reuse_factorisation,
+                                     refactor_steps=params.refactor_steps)
         history += [("final", v) for v in hist]
         timings["final"] = time.perf_counter() - t1
         return DecodeResult(X, g, history, timings)
@@ -377,7 +387,9 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
             hist = []
             X, _ = decoding.gauss_newton(obj, X, iterations=params.gn_iterations,
                                          cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                         halvings=params.halvings, history=hist, tol=tol, direct=params.direct)
+                                         halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
+                                     reuse_factorisation=params.reuse_factorisation,
+                                     refactor_steps=params.refactor_steps)
             history += [(f"round {rnd}", v) for v in hist]
             timings["intermediate"] += time.perf_counter() - t1
     t1 = time.perf_counter()
@@ -389,7 +401,9 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
     else:
         X, g = decoding.gauss_newton(full_obj, X, iterations=params.final_gn_iterations,
                                      cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct)
+                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
+                                     reuse_factorisation=params.reuse_factorisation,
+                                     refactor_steps=params.refactor_steps)
     history += [("final", v) for v in hist]
     timings["final"] = time.perf_counter() - t1
     return DecodeResult(X, full_obj.value(X), history, timings)

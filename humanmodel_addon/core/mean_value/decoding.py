@@ -81,27 +81,32 @@ def line_search(obj: Objective, X, step, g0, *, halvings: int):
 
 
 def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_tol: float,
-                 halvings: int, direct: bool = False, history: list | None = None, tol: float = 0.0):
+                 halvings: int, direct: bool = False, reuse_factorisation: bool = True,
+                 refactor_steps: int = 1, history: list | None = None, tol: float = 0.0):
     """Gauss-Newton iterations H delta = -J (eq. 3.24–3.25) with bisection line search.
 
     The linear system is solved by conjugate gradients (as in the dissertation),
     warm-started at zero and capped at ``cg_iterations``; ``direct=True`` uses a
-    sparse LU factorisation of the first step's H, reused by the later steps.
+    sparse LU factorisation of H; with ``reuse_factorisation`` the first step's
+    factors of step ``refactor_steps`` serve the later steps too (chord steps),
+    otherwise H is refactored at every step (plain Gauss-Newton).
     """
     g = obj.value(X)
     lu = None
-    for _ in range(iterations):
+    for it in range(iterations):
         if g <= tol:
             break
         r, J = obj.linearise(X)
         grad = J.T @ r.ravel()
-        if direct and lu is not None:
+        if direct and lu is not None and reuse_factorisation and it >= refactor_steps:
             # Later steps reuse the first factorisation (a chord step): exact gradient,
             # Hessian from the first linearisation; still a descent direction.
             delta = lu.solve(-grad)
         elif direct:
             H = (J.T @ J).tocsc()
-            lu = spla.splu(H, permc_spec="MMD_AT_PLUS_A")
+            # H is symmetric positive definite: symmetric mode, no pivoting off the diagonal.
+            lu = spla.splu(H, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options=dict(SymmetricMode=True))
             delta = lu.solve(-grad)
         else:
             H = (J.T @ J).tocsr()

@@ -162,10 +162,14 @@ def build(X, counts, corners, anchors, *, round_fraction: float, angle_weight: f
         ok = np.ones(rs.owners.size, dtype=bool)
         closed_local = rings.closed[rs.owners]
         seg = kernels.ring_layout(rs.ptr)[0]
-        nxt, prv = topology.corner_neighbours(counts, corners)
-        key = np.unique(np.concatenate([corners * V + nxt, nxt * V + corners]))
-        ekey = rs.owners[seg] * V + rs.ring
-        edge_mask = key[np.minimum(np.searchsorted(key, ekey), key.size - 1)] == ekey
+        # Closed rings hold edge neighbours only; open (face-link) rings may hold far corners.
+        edge_mask = closed_local[seg].copy()
+        look = np.nonzero(~edge_mask)[0]
+        if look.size:
+            nxt, _ = topology.corner_neighbours(counts, corners)
+            key = np.unique(np.concatenate([corners * V + nxt, nxt * V + corners]))
+            ekey = rs.owners[seg[look]] * V + rs.ring[look]
+            edge_mask[look] = key[np.minimum(np.searchsorted(key, ekey), key.size - 1)] == ekey
         cand_rows = ok & ~is_anchor[rs.owners]
         cost = _collapse_costs(X, rs, closed_local, edge_mask, cand_rows, angle_weight=angle_weight, scale=scale)
         best = np.full(rs.owners.size, np.inf)
