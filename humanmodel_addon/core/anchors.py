@@ -52,6 +52,12 @@ class AnchorParams:
         outer contour (1 px, §5.2.1).
     end_part_threshold : float
         Skinning weight above which a vertex belongs to an end part.
+    spacing_intervals : int
+        Keep at most one anchor per this many resampled contour points (the
+        one nearest the contour). The 13k-vertex template has more silhouette
+        vertices than a 3-px contour has points, and every anchor needs a
+        contour point of its own (§5.3.1.1); with 2, a participant's path may
+        be up to half as long as the template's before matching fails.
     segmentation : SegmentationParams
         Used on the template's silhouette as on a participant's contour.
     """
@@ -62,6 +68,7 @@ class AnchorParams:
     height: int = 480
     contour_tolerance_px: float = 1.0
     end_part_threshold: float = 0.5
+    spacing_intervals: int = 2
     segmentation: SegmentationParams = SegmentationParams()
 
     def key(self) -> str:
@@ -207,9 +214,16 @@ def find_anchors(template: Template, *, params: AnchorParams = AnchorParams()) -
     sets, where = [], []
     for k in range(len(PATH_NAMES)):
         sel = np.flatnonzero(label == k)
-        order = sel[np.lexsort((cand[sel], nearest[sel]))]
-        sets.append(cand[order])
-        where.append(nearest[order])
+        # best candidate (nearest the contour) per contour point, then one per `spacing_intervals` points
+        sel = sel[np.lexsort((cand[sel], dist[cand[sel]], nearest[sel]))]
+        sel = sel[np.r_[True, np.diff(nearest[sel]) > 0]]
+        keep, last = [], -np.inf
+        for j in sel.tolist():
+            if nearest[j] - last >= params.spacing_intervals:
+                keep.append(j)
+                last = nearest[j]
+        sets.append(cand[keep])
+        where.append(nearest[keep])
     empty = [PATH_NAMES[k] for k, s in enumerate(sets) if len(s) == 0]
     if empty:
         raise HumanModelError(f"the template has no edge anchors on {empty}; expected it in the initial pose")

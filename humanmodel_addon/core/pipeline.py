@@ -1,0 +1,197 @@
+"""The stages in order, as a generator of progress steps.
+
+``run_steps`` yields a :class:`Progress` after each stage so a modal operator
+can redraw, show status text and cancel between stages; it returns the
+:class:`PipelineResult`. :func:`run` drives it synchronously (tests, the batch
+script, Blender's background mode).
+
+Stages: silhouette (§5.2.2) → segmentation and matching (§5.3, §3.4) →
+decoding (§3.5) → texture (§5.2, §6.3.3) → rig (bone ends recomputed from the
+template's rules over the new vertices).
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import time
+from typing import Callable, Generator, Optional
+
+import numpy as np
+
+from .anchors import Anchors, anchors_for
+from .capture import Capture
+from .errors import HumanModelError
+from .reshaping import ReshapeParams, ReshapeResult, reshape, template_encoding
+from .silhouette import Silhouette, SilhouetteParams, extract_silhouette
+from .template import SHIPPED_ANCHORS, SHIPPED_TEMPLATE, Template, evaluate_bone_rules, load_template
+
+#: Stage names in order, with the status text shown while each runs.
+STAGES = (
+    ("prepare", "Preparing the template (anchors, encoding)"),
+    ("silhouette", "Extracting the silhouette (trimap, matting, contour)"),
+    ("reshape", "Segmenting the contour, matching anchors, decoding the shape"),
+    ("texture", "Projecting and baking the texture"),
+    ("rig", "Fitting the rig to the new body"),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineParams:
+    """Parameters of every stage, with the dissertation's defaults."""
+
+    silhouette: SilhouetteParams = SilhouetteParams()
+    reshape: ReshapeParams = ReshapeParams()
+    texture_size: int = 2048
+    seed: int = 0
+
+
+@dataclasses.dataclass(frozen=True)
+class Progress:
+    """One step of the pipeline: which stage finished, how far along, what comes next."""
+
+    stage: str
+    fraction: float
+    message: str
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class PipelineResult:
+    """Everything the pipeline produced for one capture.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        The participant's shape, template object space, rest pose.
+    bone_heads, bone_tails : (B, 3) float64
+        The rig recomputed from the template's bone rules over ``vertices``.
+    silhouette : Silhouette or None
+        None when a contour was given (e.g. the simulator's true contour).
+    contour : (K, 2) float64
+        The contour the model was fitted to.
+    reshape : ReshapeResult
+    texture : object or None
+        The texture stage's result (``core.texture``), None if skipped.
+    timings : dict of str to float
+        Seconds per stage.
+    warnings : list of str
+    """
+
+    vertices: np.ndarray
+    bone_heads: np.ndarray
+    bone_tails: np.ndarray
+    silhouette: Optional[Silhouette]
+    contour: np.ndarray
+    reshape: ReshapeResult
+    texture: object
+    timings: dict
+    warnings: list
+
+
+@dataclasses.dataclass
+class PreparedTemplate:
+    """A template with its anchors and encoding, ready for any number of captures."""
+
+    template: Template
+    anchors: Anchors
+    encoding: object
+
+
+def prepare_template(template: Template | None = None, *, cache_dir: str | pathlib.Path | None = None,
+                     anchors_path: str | pathlib.Path | None = None,
+                     params: PipelineParams = PipelineParams()) -> PreparedTemplate:
+    """Load (or take) a template and its cached anchors and mean-value encoding.
+
+    The shipped template's anchors come with it; its encoding (a few seconds
+    to compute) is cached under ``cache_dir`` on first use, keyed by a hash of
+    the mesh and anchors.
+    """
+    if template is None:
+        template = load_template(SHIPPED_TEMPLATE)
+        anchors_path = anchors_path or SHIPPED_ANCHORS
+    elif anchors_path is None and cache_dir is not None:
+        anchors_path = pathlib.Path(cache_dir) / "anchors.npz"
+    anchors = anchors_for(template, cache_path=anchors_path)
+    encoding = template_encoding(template, anchors, cache_dir=cache_dir, params=params.reshape.mean_value)
+    return PreparedTemplate(template, anchors, encoding)
+
+
+def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], PreparedTemplate], *,
+              params: PipelineParams = PipelineParams(), contour: np.ndarray | None = None,
+              texture: bool = True) -> Generator[Progress, None, PipelineResult]:
+    """Run the pipeline on one capture, yielding after each stage.
+
+    Parameters
+    ----------
+    capture : Capture
+    prepared : PreparedTemplate or a callable making one
+        A callable is called in the "prepare" stage (so the first, slow
+        encoding shows as progress).
+    contour : (K, 2) float64, optional
+        Use this outline instead of extracting the silhouette (the "truth
+        contour" comparison, or a contour an artist corrected).
+    texture : bool
+        Run the texture stage.
+    """
+    timings: dict[str, float] = {}
+    warnings: list[str] = []
+    n = len(STAGES)
+
+    def step(i: int, t0: float) -> Progress:
+        name = STAGES[i][0]
+        timings[name] = time.perf_counter() - t0
+        following = STAGES[i + 1][1] if i + 1 < n else "Done"
+        return Progress(stage=name, fraction=(i + 1) / n, message=following, seconds=timings[name])
+
+    t0 = time.perf_counter()
+    if callable(prepared):
+        prepared = prepared()
+    yield step(0, t0)
+
+    t0 = time.perf_counter()
+    silhouette = None
+    if contour is None:
+        capture.require("body_index", "calibration", stage="silhouette")
+        silhouette = extract_silhouette(capture, params=params.silhouette, seed=params.seed)
+        contour = silhouette.contour
+    yield step(1, t0)
+
+    t0 = time.perf_counter()
+    result = reshape(prepared.template, prepared.anchors, prepared.encoding, capture, contour,
+                     params=params.reshape)
+    yield step(2, t0)
+
+    t0 = time.perf_counter()
+    tex = None
+    if texture:
+        try:
+            from . import texture as texture_stage
+        except ImportError:
+            warnings.append("the texture stage is not available in this build; the model has no texture")
+        else:
+            tex = texture_stage.make_texture(prepared.template, result, capture, silhouette=silhouette,
+                                             size=params.texture_size)
+    yield step(3, t0)
+
+    t0 = time.perf_counter()
+    heads, tails = evaluate_bone_rules(prepared.template, result.vertices)
+    yield step(4, t0)
+    return PipelineResult(vertices=result.vertices, bone_heads=heads, bone_tails=tails, silhouette=silhouette,
+                          contour=np.asarray(contour), reshape=result, texture=tex, timings=timings,
+                          warnings=warnings)
+
+
+def run(capture: Capture, prepared: PreparedTemplate | Callable[[], PreparedTemplate], *,
+        params: PipelineParams = PipelineParams(), contour: np.ndarray | None = None, texture: bool = True,
+        on_progress: Callable[[Progress], None] | None = None) -> PipelineResult:
+    """Drive :func:`run_steps` to the end; ``on_progress`` sees every step."""
+    gen = run_steps(capture, prepared, params=params, contour=contour, texture=texture)
+    while True:
+        try:
+            progress = next(gen)
+        except StopIteration as stop:
+            if stop.value is None:
+                raise HumanModelError("the pipeline stopped without a result")
+            return stop.value
+        if on_progress is not None:
+            on_progress(progress)

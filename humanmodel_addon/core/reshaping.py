@@ -1,0 +1,391 @@
+"""Reshaping the template to a participant (dissertation §5.2, §3.4–3.5).
+
+Stages, each result kept for display:
+
+1. *Placement*: a similarity (scale, rotation, translation) taking template
+   space to the color camera, fitted to the participant's skeleton (torso,
+   head and leg joints: height, hip centre, facing). Optionally — beyond the
+   dissertation — the template's rig is first posed to the participant's limb
+   angles through its own skinning weights (``repose``), so arm and leg angles
+   that differ from the A-pose do not become shape; the targets are brought
+   back to the rest pose before decoding.
+2. *Matching*: the placed template's edge anchors, projected, matched to the
+   eight contour paths by the HMM of §3.4 (or, in the ``kraevoy`` baseline,
+   one path and all anchors, as for Table 6.2).
+3. *Anchor targets*: a matched edge anchor moves to its contour point in the
+   image plane at its own depth; end anchors move rigidly (head by a
+   similarity from the neck and head joints, hands and feet by the
+   translation of the wrists and ankles), §5.2.1.
+4. *Decoding*: the mean-value engine (§3.5) from the targets, in the
+   template's rest space; the result is the participant's shape in the
+   template's object space, rest pose, same topology.
+
+Frames: template space (metres, Z up, facing -Y); the color camera frame
+(OpenCV axes, metres); pixels ``(x, y)`` of the color image.
+"""
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+import time
+from typing import Optional
+
+import cv2
+import numpy as np
+
+from . import mean_value
+from .anchors import Anchors
+from .capture import NOT_TRACKED, Capture
+from .contour_matching import MatchingParams, anchor_targets_2d, match_path
+from .errors import HumanModelError
+from .mean_value.decoding import similarity_fit
+from .mesh import vertex_normals
+from .raster import quads_to_triangles
+from .segmentation import Segmentation, SegmentationParams, pixel_scale, segment_contour
+from .skeleton import JOINT_NAMES
+from .template import Template, pose_transforms, skin
+
+#: Joints that fix the placement (arms excluded: their angles vary around the A-pose).
+PLACEMENT_JOINTS = ("HipCenter", "Spine", "ShoulderCenter", "Head", "ShoulderLeft", "ShoulderRight",
+                    "HipLeft", "HipRight", "KneeLeft", "KneeRight", "AnkleLeft", "AnkleRight")
+
+#: Limb bones posed by ``repose``: bone -> (joint at its head, joint at its tail), parents first.
+REPOSE_BONES = (("upperarm_l", "ShoulderLeft", "ElbowLeft"), ("lowerarm_l", "ElbowLeft", "WristLeft"),
+                ("upperarm_r", "ShoulderRight", "ElbowRight"), ("lowerarm_r", "ElbowRight", "WristRight"),
+                ("thigh_l", "HipLeft", "KneeLeft"), ("calf_l", "KneeLeft", "AnkleLeft"),
+                ("thigh_r", "HipRight", "KneeRight"), ("calf_r", "KneeRight", "AnkleRight"))
+
+#: End part -> the joint whose motion carries it (the head also turns about the neck).
+END_PART_JOINTS = {"hand_l": "WristLeft", "hand_r": "WristRight", "foot_l": "AnkleLeft",
+                   "foot_r": "AnkleRight", "head": "ShoulderCenter"}
+
+
+@dataclasses.dataclass(frozen=True)
+class ReshapeParams:
+    """Options of the reshaping.
+
+    Attributes
+    ----------
+    mode : {"segmented", "kraevoy"}
+        "segmented": eight paths (ours); "kraevoy": one path, all anchors, no
+        segmentation (the baseline of Table 6.2).
+    repose : bool
+        Pose the template's limbs to the participant's joint angles first.
+    head_scale_from_face : bool
+        Scale the head by the face tracker's scale when the capture has one.
+    matching, segmentation : the stages' parameters.
+    mean_value : MeanValueParams
+        The decode schedule. Default "fast" (vertex splits, then a few
+        full-mesh Gauss-Newton steps): on the template with its ~9.5k end and
+        edge anchors it reaches a G(V') like the dissertation's schedule
+        (splits with 7 Gauss-Newton steps every 3% of vertices, then
+        Gauss-Seidel) in a fraction of the time; ``make bench`` shows both.
+    """
+
+    mode: str = "segmented"
+    repose: bool = False
+    head_scale_from_face: bool = True
+    matching: MatchingParams = MatchingParams()
+    segmentation: SegmentationParams = SegmentationParams()
+    mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(schedule="fast")
+
+    def __post_init__(self):
+        if self.mode not in ("segmented", "kraevoy"):
+            raise HumanModelError(f"reshaping mode {self.mode!r} is unknown; expected 'segmented' or 'kraevoy'")
+
+
+@dataclasses.dataclass(frozen=True)
+class Placement:
+    """Template space -> color camera: ``x_cam = scale * rotation @ x + translation``."""
+
+    scale: float
+    rotation: np.ndarray
+    translation: np.ndarray
+
+    def apply(self, points: np.ndarray) -> np.ndarray:
+        return self.scale * np.asarray(points) @ self.rotation.T + self.translation
+
+    def inverse(self, points: np.ndarray) -> np.ndarray:
+        return (np.asarray(points) - self.translation) @ self.rotation / self.scale
+
+
+@dataclasses.dataclass(frozen=True)
+class ReshapeResult:
+    """The participant's shape and every intermediate result.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        The reshaped template, template object space, rest pose.
+    placement : Placement
+    posed_rest : (V, 3) float64
+        The template as matched (posed when ``repose``), template space.
+    segmentation : Segmentation or None
+        None in the ``kraevoy`` mode.
+    anchor_xy : tuple of (n_k, 2) float64
+        Projected edge anchors per matched set.
+    target_xy : tuple of (n_k, 2) float64
+        Their image targets.
+    matched : tuple of (n_k,) bool
+        Which anchors kept a contour point (the others were interpolated).
+    anchor_targets : (A, 3) float64
+        Targets of the encoding's anchors, template rest space.
+    decode : mean_value.DecodeResult
+    timings : dict of str to float
+        Seconds per stage.
+    """
+
+    vertices: np.ndarray
+    placement: Placement
+    posed_rest: np.ndarray
+    segmentation: Optional[Segmentation]
+    anchor_xy: tuple
+    target_xy: tuple
+    matched: tuple
+    anchor_targets: np.ndarray
+    decode: mean_value.DecodeResult
+    timings: dict
+
+
+def encoding_anchor_indices(anchors: Anchors) -> np.ndarray:
+    """The vertices the decode prescribes: every edge and end anchor, sorted."""
+    return np.unique(np.concatenate([anchors.edge_indices, anchors.end_indices]))
+
+
+def template_encoding(template: Template, anchors: Anchors, *, cache_dir: str | pathlib.Path | None = None,
+                      params: mean_value.MeanValueParams = mean_value.MeanValueParams()) -> mean_value.Encoding:
+    """The template's mean-value encoding over its anchors, from ``cache_dir`` when cached (§5.2)."""
+    idx = encoding_anchor_indices(anchors)
+    h = mean_value.mesh_hash(template.vertices, template.face_vertex_counts, template.face_vertices)
+    path = None
+    if cache_dir is not None:
+        cache_dir = pathlib.Path(cache_dir)
+        cache_dir.mkdir(parents=True, exist_ok=True)
+        import hashlib
+
+        tag = hashlib.sha256(h.encode() + idx.tobytes()).hexdigest()[:16]
+        path = cache_dir / f"encoding-{tag}.npz"
+        if path.is_file():
+            try:
+                return mean_value.load_encoding(path, mesh_hash=h, anchor_indices=idx)
+            except HumanModelError:
+                pass  # stale or damaged: re-encode below and overwrite
+    enc = mean_value.encode(template.vertices, template.face_vertex_counts, template.face_vertices, idx,
+                            params=params)
+    if path is not None:
+        mean_value.save_encoding(enc, path)
+    return enc
+
+
+def color_frame_joints(capture: Capture) -> np.ndarray:
+    """(20, 3) joints in the color camera frame; untracked joints are NaN."""
+    capture.require("joints", "calibration", stage="reshaping")
+    cal = capture.calibration
+    p = capture.joints.positions @ np.asarray(cal.rotation).T + np.asarray(cal.translation)
+    p = p.copy()
+    p[capture.joints.states == NOT_TRACKED] = np.nan
+    return p
+
+
+def place_template(template: Template, joints_cam: np.ndarray) -> Placement:
+    """Similarity from template space to the camera fitted to the placement joints (Umeyama)."""
+    idx = [JOINT_NAMES.index(j) for j in PLACEMENT_JOINTS]
+    ok = [i for i in idx if np.all(np.isfinite(joints_cam[i]))]
+    if len(ok) < 6:
+        raise HumanModelError(f"placing the template needs at least 6 of the joints {PLACEMENT_JOINTS}; "
+                              f"only {len(ok)} are tracked")
+    s, r, t = similarity_fit(template.joint_positions()[ok], joints_cam[ok])
+    return Placement(scale=float(s), rotation=r, translation=t)
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Shortest-arc rotation taking direction ``a`` to direction ``b``."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if c < -1 + 1e-9:
+        raise HumanModelError("a limb points opposite to the template's; expected a pose near the initial pose")
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def repose_rotations(template: Template, joints_cam: np.ndarray, placement: Placement) -> dict:
+    """Per limb bone, the rotation (template axes, about its head) giving the participant's limb directions."""
+    rest = template.joint_positions()
+    target = placement.inverse(joints_cam)  # participant joints in template space
+    rotations, world = {}, {}
+    for bone, a, b in REPOSE_BONES:
+        ia, ib = JOINT_NAMES.index(a), JOINT_NAMES.index(b)
+        if not (np.all(np.isfinite(target[ia])) and np.all(np.isfinite(target[ib]))):
+            continue
+        parent = template.bone_names[template.bone_parents[template.bone_index(bone)]]
+        parent_rot = world.get(parent, np.eye(3))
+        local = _align(parent_rot @ (rest[ib] - rest[ia]), target[ib] - target[ia])
+        rotations[bone] = parent_rot.T @ local @ parent_rot
+        world[bone] = local @ parent_rot
+    return rotations
+
+
+def blended_transforms(template: Template, transforms: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
+    """Per vertex, the skinning-weighted blend of its bones' 4x4 transforms: (N, 4, 4)."""
+    sel = np.isin(template.weight_vertex, vertex_ids)
+    pos = np.full(template.n_vertices, -1, np.int64)
+    pos[vertex_ids] = np.arange(len(vertex_ids))
+    out = np.zeros((len(vertex_ids), 4, 4))
+    np.add.at(out, pos[template.weight_vertex[sel]],
+              template.weight_value[sel, None, None] * transforms[template.weight_bone[sel]])
+    return out
+
+
+def _project(points_cam: np.ndarray, capture: Capture) -> np.ndarray:
+    k = capture.calibration.color
+    xy, _ = cv2.projectPoints(points_cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k.matrix(),
+                              np.asarray(k.distortion, np.float64))
+    return xy.reshape(-1, 2)
+
+
+def _back_project(xy: np.ndarray, z: np.ndarray, capture: Capture) -> np.ndarray:
+    """Pixels at given camera depths to camera-space points (undistorting)."""
+    k = capture.calibration.color
+    norm = cv2.undistortPoints(xy.reshape(-1, 1, 2).astype(np.float64), k.matrix(),
+                               np.asarray(k.distortion, np.float64)).reshape(-1, 2)
+    return np.column_stack([norm * z[:, None], z])
+
+
+def _head_similarity(template: Template, posed: np.ndarray, joints_cam: np.ndarray, placement: Placement,
+                     capture: Capture, params: ReshapeParams) -> tuple[float, np.ndarray, np.ndarray]:
+    """Head transform in camera space: rotate about the neck to the neck→head direction, optionally scale."""
+    rest_j = template.joint_positions()
+    neck_i, head_i = JOINT_NAMES.index("ShoulderCenter"), JOINT_NAMES.index("Head")
+    neck_t = placement.apply(rest_j[neck_i:neck_i + 1])[0]
+    head_t = placement.apply(rest_j[head_i:head_i + 1])[0]
+    neck_p, head_p = joints_cam[neck_i], joints_cam[head_i]
+    if not (np.all(np.isfinite(neck_p)) and np.all(np.isfinite(head_p))):
+        raise HumanModelError("placing the head needs the ShoulderCenter and Head joints; they are not tracked")
+    rot = _align(head_t - neck_t, head_p - neck_p)
+    scale = 1.0
+    if params.head_scale_from_face and capture.face is not None:
+        scale = float(np.clip(capture.face.scale, 0.8, 1.25))
+    return scale, rot, neck_p - scale * rot @ neck_t
+
+
+def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding, capture: Capture,
+            contour: np.ndarray, *, params: ReshapeParams = ReshapeParams()) -> ReshapeResult:
+    """Reshape the template to the participant of ``capture`` whose outline is ``contour``.
+
+    Parameters
+    ----------
+    contour : (K, 2) float64
+        The participant's closed outline in color pixels, from the head toward
+        the image's right first (the silhouette stage's contour, or the
+        simulator's true contour for the "truth contour" comparison).
+
+    Raises
+    ------
+    HumanModelError
+        The capture lacks joints or calibration, the segmentation fails, or a
+        path has fewer contour points than anchors.
+    """
+    timings = {}
+    t0 = time.perf_counter()
+    idx = encoding_anchor_indices(anchors)
+    if not np.array_equal(idx, encoding.anchor_indices):
+        raise HumanModelError("the encoding was made for other anchors; re-encode the template")
+    joints_cam = color_frame_joints(capture)
+    placement = place_template(template, joints_cam)
+    transforms = None
+    posed = template.vertices
+    if params.repose:
+        transforms = pose_transforms(template, repose_rotations(template, joints_cam, placement))
+        posed = skin(template, transforms)
+    cam = placement.apply(posed)
+    normals_cam = vertex_normals(cam, quads_to_triangles(template.face_vertex_counts, template.face_vertices))
+    timings["placement"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    xy_all = _project(cam, capture)
+    jxy = _project(placement.apply(template.joint_positions()), capture)
+    unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
+    seg = None
+    if params.mode == "segmented":
+        from .camera import depth_points_to_color
+
+        pj, pz = depth_points_to_color(capture.joints.positions, capture.calibration)
+        joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
+        depth = float(np.mean(pz[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")]]))
+        scale = pixel_scale(depth, float(capture.calibration.color.fx), params=params.segmentation)
+        seg = segment_contour(contour, joints_xy, scale=scale, params=params.segmentation)
+        sets = anchors.edge_sets
+        paths = [(seg.path_points(k), seg.normals[seg.paths[k]]) for k in range(len(sets))]
+    else:
+        from .contour import contour_normals
+        from .segmentation import resample_closed
+
+        scale = pixel_scale(float(np.median(cam[:, 2])), float(capture.calibration.color.fx),
+                            params=params.segmentation)
+        pts = resample_closed(np.asarray(contour, np.float64), params.segmentation.interval_px * scale)
+        sets = (anchors.edge_indices,)
+        paths = [(pts, contour_normals(pts, step=1))]
+    anchor_xy, target_xy, matched = [], [], []
+    match_params = params.matching if params.mode == "segmented" else dataclasses.replace(params.matching,
+                                                                                          pin_ends=False)
+    for vids, (pts, nrm) in zip(sets, paths):
+        a_xy = xy_all[vids]
+        m = match_path(pts, nrm, a_xy, normals_cam[vids], unit=unit, params=match_params)
+        anchor_xy.append(a_xy)
+        target_xy.append(anchor_targets_2d(pts, m))
+        matched.append(m.point_of_anchor >= 0)
+    timings["matching"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    targets_cam = np.array(cam)  # start from the placed template; anchors are overwritten below
+    for vids, txy in zip(sets, target_xy):
+        targets_cam[vids] = _back_project(txy, cam[vids, 2], capture)
+    for part, vids in anchors.end_sets.items():
+        if part == "head":
+            s, r, t = _head_similarity(template, posed, joints_cam, placement, capture, params)
+            targets_cam[vids] = s * cam[vids] @ r.T + t
+        else:
+            j = JOINT_NAMES.index(END_PART_JOINTS[part])
+            moved = placement.apply(_posed_joints(template, transforms)[j:j + 1])[0]
+            if not np.all(np.isfinite(joints_cam[j])):
+                raise HumanModelError(f"placing the {part.replace('_', ' ')} needs the {END_PART_JOINTS[part]} "
+                                      "joint; it is not tracked")
+            targets_cam[vids] = cam[vids] + (joints_cam[j] - moved)
+    targets = placement.inverse(targets_cam[idx])
+    if transforms is not None:  # back to the rest pose through each anchor's own blended bone transform
+        m = blended_transforms(template, transforms, idx)
+        targets = np.einsum("nij,nj->ni", np.linalg.inv(m), np.column_stack([targets, np.ones(len(idx))]))[:, :3]
+    timings["targets"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    result = mean_value.decode(encoding, targets, params=params.mean_value)
+    timings["decoding"] = time.perf_counter() - t0
+    return ReshapeResult(vertices=result.vertices, placement=placement, posed_rest=posed, segmentation=seg,
+                         anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
+                         anchor_targets=targets, decode=result, timings=timings)
+
+
+def _posed_joints(template: Template, transforms: Optional[np.ndarray]) -> np.ndarray:
+    """The template's 20 joints, posed by ``transforms`` (rest when None)."""
+    rest = template.joint_positions()
+    if transforms is None:
+        return rest
+    bones = template.kinect_bones
+    h = np.column_stack([rest, np.ones(len(rest))])
+    return np.einsum("nij,nj->ni", transforms[bones], h)[:, :3]
+
+
+def model_camera_vertices(result: ReshapeResult, template: Template, capture: Capture, *,
+                          repose: bool) -> np.ndarray:
+    """The reshaped model placed (and posed, when ``repose``) in the color camera frame, for evaluation."""
+    v = result.vertices
+    if repose:
+        from .template import evaluate_bone_rules, skin
+
+        heads, _ = evaluate_bone_rules(template, v)
+        transforms = pose_transforms(template, repose_rotations(template, color_frame_joints(capture),
+                                                                result.placement), heads=heads)
+        v = skin(template, transforms, vertices=v)
+    return result.placement.apply(v)
