@@ -60,8 +60,16 @@ class SessionParams:
         for those familiar with it).
     max_drift_m : float
         Largest distance any compared joint may move, during the hold, from
-        its position when the hold began (metres). Kinect joint jitter is 1-3
-        cm; an arm moving up or down moves the elbow and wrist by far more.
+        its position when the hold began (metres). An arm moving up or down
+        moves the elbow and wrist by far more.
+    smoothing_seconds : float
+        Time constant of the exponential smoothing of the joints used for the
+        drift test, so frame-to-frame tracker jitter (millimetres to a
+        centimetre on a still person) does not count as movement; 0 = none.
+    hold_margin_deg : float
+        Hysteresis: during the hold every bone's range is this much wider, so
+        a participant standing near the edge of a range is not thrown out by
+        tracker jitter; leaving the pose still breaks the hold.
     pose : PoseParams
         The pose matcher's settings (used by :func:`match_pose`).
     pitch_deg : float
@@ -75,6 +83,8 @@ class SessionParams:
 
     hold_seconds: float = 3.0
     max_drift_m: float = 0.08
+    smoothing_seconds: float = 0.1
+    hold_margin_deg: float = 3.0
     pose: PoseParams = PoseParams()
     pitch_deg: float = 0.0
     adjusting_color: tuple = (60, 60, 0)
@@ -86,6 +96,10 @@ class SessionParams:
             raise HumanModelError(f"hold_seconds must be in [0, 60] seconds, got {self.hold_seconds!r}")
         if not (math.isfinite(self.max_drift_m) and self.max_drift_m > 0):
             raise HumanModelError(f"max_drift_m must be a positive distance in metres, got {self.max_drift_m!r}")
+        if not (math.isfinite(self.hold_margin_deg) and 0 <= self.hold_margin_deg <= 30):
+            raise HumanModelError(f"hold_margin_deg must be in [0, 30] degrees, got {self.hold_margin_deg!r}")
+        if not (math.isfinite(self.smoothing_seconds) and self.smoothing_seconds >= 0):
+            raise HumanModelError(f"smoothing_seconds must be >= 0, got {self.smoothing_seconds!r}")
         for name in ("adjusting_color", "holding_color", "captured_color"):
             c = tuple(getattr(self, name))
             if len(c) != 3 or any(isinstance(v, bool) or int(v) != v or not 0 <= int(v) <= 255 for v in c):
@@ -187,6 +201,8 @@ class CaptureSession:
         if not self.ranges:
             raise HumanModelError("CaptureSession needs the initial pose's bone ranges (pose.template_pose_ranges)")
         self.params = params
+        self._holding_ranges = tuple(dataclasses.replace(r, tolerance_deg=r.tolerance_deg + params.hold_margin_deg)
+                                     for r in self.ranges)
         self.calibration = calibration
         self.device = device
         self.reset()
@@ -201,6 +217,7 @@ class CaptureSession:
         self._anchor: Optional[np.ndarray] = None
         self._taken: dict = {}
         self._last_time: Optional[float] = None
+        self._smoothed: Optional[np.ndarray] = None
 
     @property
     def hold_end(self) -> Optional[float]:
@@ -253,6 +270,7 @@ class CaptureSession:
         if self._last_time is not None and t < self._last_time:
             raise HumanModelError(f"frame_time went backwards ({t} s after {self._last_time} s); "
                                   "expected one monotonic clock")
+        dt = 0.0 if self._last_time is None else t - self._last_time
         self._last_time = t
         if self.state is SessionState.CAPTURED:
             return self._update(1.0, "captured: you may move now")
@@ -262,13 +280,20 @@ class CaptureSession:
         if joints_time is None:
             joints_time = stamps.get("skeleton", t)
 
-        match = match_pose(joints, self.ranges, params=self.params.pose, pitch_deg=self.params.pitch_deg)
+        ranges = self._holding_ranges if self.state is SessionState.HOLDING else self.ranges
+        match = match_pose(joints, ranges, params=self.params.pose, pitch_deg=self.params.pitch_deg)
+        if joints is None or not np.all(np.isfinite(joints.positions)) or self._smoothed is None:
+            self._smoothed = None if joints is None else joints.positions.copy()
+        else:
+            tau = self.params.smoothing_seconds
+            keep = math.exp(-dt / tau) if tau > 0 else 0.0
+            self._smoothed = keep * self._smoothed + (1.0 - keep) * joints.positions
         if self.state is SessionState.ADJUSTING:
             if not match.matched:
                 return self._update(0.0, match.message or "match the template's pose", match)
             self.state = SessionState.HOLDING
             self._hold_start = t
-            self._anchor = joints.positions.copy()
+            self._anchor = self._smoothed.copy()
             self._taken = {}
             if self.params.hold_seconds > 0:
                 return self._update(0.0, f"hold still for {self.params.hold_seconds:g} s", match)
@@ -277,7 +302,7 @@ class CaptureSession:
         if not match.matched:
             return self._break_hold("pose lost: " + match.message, match)
         idx = [JOINT_NAMES.index(j) for j in self._compared_joints()]
-        drift = np.linalg.norm(joints.positions[idx] - self._anchor[idx], axis=1)
+        drift = np.linalg.norm(self._smoothed[idx] - self._anchor[idx], axis=1)
         if np.nanmax(drift) > self.params.max_drift_m:
             moved = self._compared_joints()[int(np.nanargmax(drift))]
             return self._break_hold(f"you moved ({moved} by {100 * np.nanmax(drift):.0f} cm): hold still", match)
