@@ -66,9 +66,15 @@ class PoseParams:
     ----------
     tolerance_deg : float
         Half-width of each bone's accepted range around the initial pose's
-        angle. The dissertation gives no number; 15° accepts a participant's
-        own A-pose (the simulator varies it by up to 6°) and rejects arms
-        swinging up and down through it except while they pass close by.
+        angle, for the participant's own version of the pose (the dissertation
+        gives no number; the simulator varies the pose by up to 6°).
+    joint_error_m : float
+        Typical error of a tracked joint position (metres). Each bone's range
+        is widened by the angle such an error at both ends subtends over the
+        bone's frontal length, ``atan(sqrt(2) joint_error_m / length)``: about
+        14° for a forearm, 10° for an upper arm, 6° for a thigh (3 cm: the simulator's largest joint noise). Arms swinging
+        through the pose still match only briefly; the capture session's
+        hold and stillness test reject them.
     bones : tuple of str
         Which :data:`TRACKED_BONES` are compared.
     min_frontal_fraction : float
@@ -81,6 +87,7 @@ class PoseParams:
     """
 
     tolerance_deg: float = 15.0
+    joint_error_m: float = 0.03
     bones: tuple = tuple(TRACKED_BONES)
     min_frontal_fraction: float = 0.3
     accept_inferred: bool = True
@@ -88,6 +95,8 @@ class PoseParams:
     def __post_init__(self):
         if not (math.isfinite(self.tolerance_deg) and 0 < self.tolerance_deg <= 90):
             raise HumanModelError(f"pose tolerance must be in (0, 90] degrees, got {self.tolerance_deg!r}")
+        if not (math.isfinite(self.joint_error_m) and 0 <= self.joint_error_m < 0.5):
+            raise HumanModelError(f"joint_error_m must be in [0, 0.5) metres, got {self.joint_error_m!r}")
         unknown = [b for b in self.bones if b not in TRACKED_BONES]
         if unknown or not self.bones:
             raise HumanModelError(f"unknown tracked bones {unknown}; expected a non-empty subset of "
@@ -113,7 +122,8 @@ class BoneRange:
         The initial pose's angle (degrees from straight down, straight up for
         the trunk; positive away from the midline, toward the left for the trunk).
     tolerance_deg : float
-        Accepted: ``|angle - center_deg| <= tolerance_deg``.
+        Accepted: ``|angle - center_deg| <= tolerance_deg`` (the pose tolerance
+        plus this bone's allowance for joint error).
     """
 
     name: str
@@ -320,13 +330,21 @@ def pose_ranges(template_joints, *, params: PoseParams = PoseParams()) -> tuple:
     tuple of BoneRange
         One per ``params.bones``, in that order.
     """
-    angles = frontal_angles(template_joints, bones=params.bones)
+    p = np.asarray(template_joints, dtype=np.float64)
+    angles = frontal_angles(p, bones=params.bones)
     bad = [n for n, a in angles.items() if not math.isfinite(a)]
     if bad:
         raise HumanModelError(f"the template's initial pose has degenerate bones {bad}: expected 20 distinct, "
                               "finite joints")
-    return tuple(BoneRange(name=n, start=TRACKED_BONES[n][0], end=TRACKED_BONES[n][1], side=TRACKED_BONES[n][2],
-                           center_deg=angles[n], tolerance_deg=float(params.tolerance_deg)) for n in params.bones)
+    out = []
+    for n in params.bones:
+        start, end, side = TRACKED_BONES[n]
+        d = p[JOINT_NAMES.index(end)] - p[JOINT_NAMES.index(start)]
+        frontal = math.hypot(d[0], d[2])
+        allowance = math.degrees(math.atan2(math.sqrt(2.0) * params.joint_error_m, frontal))
+        out.append(BoneRange(name=n, start=start, end=end, side=side, center_deg=angles[n],
+                             tolerance_deg=float(params.tolerance_deg) + allowance))
+    return tuple(out)
 
 
 def template_pose_ranges(template, *, params: PoseParams = PoseParams()) -> tuple:

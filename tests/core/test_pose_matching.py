@@ -38,7 +38,11 @@ def test_pose_ranges_agree_with_the_template_metadata(template, ranges):
     for bone, angles in meta.items():
         assert by_name[bone].center_deg == pytest.approx(angles["abduction_deg"], abs=0.05), bone
     assert by_name["spine"].center_deg == pytest.approx(0.0, abs=1.0)
-    assert all(r.tolerance_deg == 15.0 for r in ranges)
+    # the pose tolerance plus each bone's allowance for 3 cm joint error: shorter bones get more
+    assert all(r.tolerance_deg > 15.0 for r in ranges)
+    assert by_name["lowerarm_l"].tolerance_deg > by_name["upperarm_l"].tolerance_deg > by_name["thigh_l"].tolerance_deg
+    exact = {r.name: r.tolerance_deg for r in template_pose_ranges(template, params=PoseParams(joint_error_m=0.0))}
+    assert set(exact.values()) == {15.0}
 
 
 def test_pose_frame_conversion_round_trips_and_maps_axes():
@@ -86,7 +90,7 @@ def test_pose_raised_or_lowered_arms_do_not_match(template, ranges):
 
 def test_pose_tolerance_edge(template):
     j = template.joint_positions()
-    ranges = pose_ranges(j, params=PoseParams(tolerance_deg=10.0))
+    ranges = pose_ranges(j, params=PoseParams(tolerance_deg=10.0, joint_error_m=0.0))
     assert match_pose(_in_camera(swing_limbs(j, {"thigh_l": 9.5})), ranges).matched
     m = match_pose(_in_camera(swing_limbs(j, {"thigh_l": 10.5})), ranges)
     assert not m.matched and m.worst == "thigh_l" and "bring in your left leg" in m.message
@@ -145,3 +149,14 @@ def test_pose_params_validation():
     with pytest.raises(HumanModelError, match="upright"):
         frontal_angles(np.zeros((20, 3)), upright=False)
     assert set(TRACKED_BONES) >= {"upperarm_l", "calf_r", "spine"}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_pose_simulated_participants_match(template, ranges, seed):
+    # the simulator's participants stand in their own A-pose with noisy joints: the matcher accepts them
+    from humanmodel_addon.core.simulator import SimulatorParams, simulate_participant
+
+    capture, truth = simulate_participant(seed, params=SimulatorParams(supersample=1), template=template)
+    pitch = truth.participant["camera"]["placement"]["pitch_deg"]
+    m = match_pose(capture.joints, ranges, pitch_deg=pitch)
+    assert m.matched, m.message
