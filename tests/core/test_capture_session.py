@@ -208,3 +208,15 @@ def test_capture_session_overlay_is_a_saturating_sum():
     assert half[0, 0].tolist() == [10, 70, 30]
     with pytest.raises(HumanModelError, match="mask"):
         overlay(img, mask[:3], SessionState.CAPTURED)
+
+
+def test_capture_session_hold_margin_keeps_an_edge_pose(template, ranges):
+    # a participant standing just inside a range edge, jittering across it, keeps the hold thanks to the margin
+    edge = next(r for r in ranges if r.name == "upperarm_l").tolerance_deg - 0.5
+    def script(t):
+        return {"upperarm_l": edge + (1.5 if int(t * FPS) % 2 else 0.0)}
+
+    for margin, expect in ((3.0, 1), (0.0, 0)):
+        session = CaptureSession(ranges, params=SessionParams(hold_margin_deg=margin))
+        updates = _run(session, template, script, 5.0, noise=0.0)
+        assert sum(u.captured is not None for _, u in updates) == expect, margin
