@@ -56,8 +56,9 @@ class AnchorParams:
         Keep at most one anchor per this many resampled contour points (the
         one nearest the contour). The 13k-vertex template has more silhouette
         vertices than a 3-px contour has points, and every anchor needs a
-        contour point of its own (§5.3.1.1); with 2, a participant's path may
-        be up to half as long as the template's before matching fails.
+        contour point of its own (§5.3.1.1). With 1, anchors are spaced like
+        contour points, as eq. 3.8's continuity (σ_C = 0.05 on the spacing
+        ratio) expects: a one-anchor step per contour step has d_C ≈ 1.
     segmentation : SegmentationParams
         Used on the template's silhouette as on a participant's contour.
     """
@@ -68,7 +69,7 @@ class AnchorParams:
     height: int = 480
     contour_tolerance_px: float = 1.0
     end_part_threshold: float = 0.5
-    spacing_intervals: int = 2
+    spacing_intervals: int = 1
     segmentation: SegmentationParams = SegmentationParams()
 
     def key(self) -> str:

@@ -235,3 +235,60 @@ try:
 except ModuleNotFoundError as err:  # only a missing module is tolerated, never a broken one
     if err.name != f"{__package__}.evaluation_corners":
         raise
+
+
+def model_coverage(vertices_camera, triangles, intrinsics, *, supersample: int = 4) -> np.ndarray:
+    """The model rendered white on black in a camera (§6.3.2), as a coverage matte.
+
+    Parameters
+    ----------
+    vertices_camera : (V, 3) float64
+        The model in the camera frame, metres (OpenCV axes).
+    triangles : (T, 3) int
+    intrinsics : capture.Intrinsics
+        The camera (no distortion is applied).
+    supersample : int
+        Samples per pixel side; the coverage is the covered fraction.
+
+    Returns
+    -------
+    (H, W) float64 in [0, 1]
+    """
+    from .raster import rasterize
+
+    v = np.asarray(vertices_camera, np.float64)
+    uv = v @ intrinsics.matrix().T
+    xy = uv[:, :2] / uv[:, 2:3]
+    raster = rasterize(xy, v[:, 2], triangles, width=intrinsics.width, height=intrinsics.height,
+                       supersample=supersample)
+    return raster.coverage()
+
+
+def model_contour_diff(coverage, real_contour, *, exclude=None) -> dict:
+    """Diff of §6.3.2: mean distance from the model's contour to the real contour.
+
+    The model contour is the 0.5 iso-line of the rendered coverage (sub-pixel,
+    like the simulator's real contour), so neither side carries the half-pixel
+    bias of pixel centres.
+
+    Parameters
+    ----------
+    coverage : (H, W) float
+        :func:`model_coverage`.
+    real_contour : (K, 2) float64
+        The real (true) contour, ``(x, y)`` pixels.
+    exclude : callable, optional
+        ``exclude(points (N, 2)) -> (N,) bool``: model contour points not to
+        count (the head, hands and feet, which §6.3 leaves out).
+
+    Returns
+    -------
+    dict
+        ``diff`` (px), ``points`` (model contour points counted).
+    """
+    from .simulation.truth import iso_contour
+
+    pts = iso_contour(np.asarray(coverage, np.float64), level=0.5)
+    if exclude is not None:
+        pts = pts[~exclude(pts)]
+    return {"diff": contour_diff(pts, real_contour), "points": int(len(pts))}

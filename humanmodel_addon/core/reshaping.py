@@ -67,8 +67,10 @@ class ReshapeParams:
     Attributes
     ----------
     mode : {"segmented", "kraevoy"}
-        "segmented": eight paths (ours); "kraevoy": one path, all anchors, no
-        segmentation (the baseline of Table 6.2).
+        "segmented": eight paths (ours); "kraevoy": the baseline of Table 6.2,
+        Kraevoy's unsegmented matching: the contour (less the head, hands and
+        feet, where the template has no edge anchors) as one path, all edge
+        anchors as one set, free ends.
     repose : bool
         Pose the template's limbs to the participant's joint angles first.
     head_scale_from_face : bool
@@ -306,27 +308,38 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     t0 = time.perf_counter()
     xy_all = _project(cam, capture)
     jxy = _project(placement.apply(template.joint_positions()), capture)
-    unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
+    if params.matching.proximity_unit == "shoulder":
+        unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
+    else:
+        unit = None  # the resampling interval, known once the contour is resampled
     seg = None
-    if params.mode == "segmented":
-        from .camera import depth_points_to_color
+    from .camera import depth_points_to_color
 
-        pj, pz = depth_points_to_color(capture.joints.positions, capture.calibration)
-        joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
-        depth = float(np.mean(pz[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")]]))
-        scale = pixel_scale(depth, float(capture.calibration.color.fx), params=params.segmentation)
+    pj, pz = depth_points_to_color(capture.joints.positions, capture.calibration)
+    joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
+    depth = float(np.mean(pz[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")]]))
+    scale = pixel_scale(depth, float(capture.calibration.color.fx), params=params.segmentation)
+    if params.mode == "segmented":
         seg = segment_contour(contour, joints_xy, scale=scale, params=params.segmentation)
         sets = anchors.edge_sets
         paths = [(seg.path_points(k), seg.normals[seg.paths[k]]) for k in range(len(sets))]
+        interval = seg.interval
     else:
+        # The baseline sees the same contour points (head, hands and feet removed,
+        # since the template has no edge anchors there) as one path, and all edge
+        # anchors as one set: no split at the wrists, ankles, armpits or crotch.
         from .contour import contour_normals
-        from .segmentation import resample_closed
+        from .segmentation import resample_closed, skeleton_paths
 
-        scale = pixel_scale(float(np.median(cam[:, 2])), float(capture.calibration.color.fx),
-                            params=params.segmentation)
-        pts = resample_closed(np.asarray(contour, np.float64), params.segmentation.interval_px * scale)
+        interval = params.segmentation.interval_px * scale
+        pts = resample_closed(np.asarray(contour, np.float64), interval)
+        nrm = contour_normals(pts, step=1)
+        keep = np.concatenate(skeleton_paths(pts, joints_xy, scale, params=params.segmentation))
         sets = (anchors.edge_indices,)
-        paths = [(pts, contour_normals(pts, step=1))]
+        paths = [(pts[keep], nrm[keep])]
+    if unit is None:
+        unit = interval
+    unit *= params.matching.proximity_scale
     anchor_xy, target_xy, matched = [], [], []
     match_params = params.matching if params.mode == "segmented" else dataclasses.replace(params.matching,
                                                                                           pin_ends=False)

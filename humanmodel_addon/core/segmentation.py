@@ -162,7 +162,7 @@ def resample_closed(points: np.ndarray, spacing: float) -> np.ndarray:
     return np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], axis=1)
 
 
-def _end_part_masks(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float,
+def end_part_masks(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float,
                     params: SegmentationParams) -> np.ndarray:
     """(5, M) bool: which resampled points lie on each end part (§5.3.1.2)."""
     masks = np.zeros((len(END_PARTS), len(points)), bool)
@@ -187,7 +187,7 @@ def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scal
     missing = [j for j in REQUIRED_JOINTS if j not in joints_xy or not np.all(np.isfinite(joints_xy[j]))]
     if missing:
         raise HumanModelError(f"contour segmentation needs the joints {missing}; the capture's skeleton lacks them")
-    masks = _end_part_masks(points, joints_xy, scale, params)
+    masks = end_part_masks(points, joints_xy, scale, params)
     m = len(points)
     i = 0
     while i < m and masks[0, i]:  # the contour starts on the head

@@ -1,0 +1,166 @@
+"""Benchmark section: the reshaped model against the truth (issue 8, dissertation §6.3.2, Table 6.2).
+
+Modes (see benchmarks/runs.py): ours, the Kraevoy baseline (no segmentation),
+ours on the true contour, and ours with reposing. Rows per participant:
+model-contour Diff (the model rendered in the capture camera, the 0.5 line of
+its coverage against the true contour; head, hands and feet left out as in
+§6.3), 3D distance from the model's vertices to the true posed mesh (mean and
+95th percentile, mm, end parts left out), matches more than two resampling
+intervals from the truth's corresponding contour point, and the time of
+placement + matching + targets + decoding.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from benchmarks.common import Section, md_table
+from benchmarks.population import participants
+from benchmarks.runs import prepared, results
+
+MODES = (("ours", "Xiong's (ours)"), ("kraevoy", "Kraevoy's"), ("truth", "Xiong's + RC"),
+         ("ours_repose", "ours + reposing"))
+DISSERTATION_DIFF = {"ours": 1.3515, "kraevoy": 1.6955, "truth": 1.0298}
+
+
+def _end_part_filter(capture):
+    from humanmodel_addon.core.camera import depth_points_to_color
+    from humanmodel_addon.core.segmentation import SegmentationParams, end_part_masks, pixel_scale
+    from humanmodel_addon.core.skeleton import JOINT_NAMES
+
+    xy, z = depth_points_to_color(capture.joints.positions, capture.calibration)
+    joints_xy = {n: xy[i] for i, n in enumerate(JOINT_NAMES)}
+    scale = pixel_scale(float(np.mean(z[[0, 2]])), capture.calibration.color.fx)
+    return lambda pts: end_part_masks(pts, joints_xy, scale, SegmentationParams()).any(axis=0)
+
+
+def _true_color_matrix(truth) -> np.ndarray:
+    c = truth.participant["calibration_true"]["color"]
+    return np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1.0]])
+
+
+def truth_in_reported_camera(capture, truth) -> np.ndarray:
+    """The true posed mesh as the pipeline sees it: the same pixel and depth under the reported camera.
+
+    The simulator renders with a true color camera that differs from the one
+    the capture reports (the misregistration of Fig. 5.4); the pipeline reads
+    the image with the reported one. Comparing in 3D therefore maps each true
+    vertex to the point the reported camera would see at the same pixel and
+    depth, so the 3D error measures shape, not the calibration error.
+    """
+    v = truth.vertices_camera
+    uv = v @ _true_color_matrix(truth).T
+    uv = uv / uv[:, 2:3]
+    ray = uv @ np.linalg.inv(capture.calibration.color.matrix()).T
+    return ray * v[:, 2:3]
+
+
+def _wrong_matches(res, capture, truth, template) -> int:
+    """Matched anchors farther than 2 intervals from the true contour point of the same vertex."""
+    rs = res.reshape
+    interval = rs.segmentation.interval if rs.segmentation is not None else 3.0
+    true_xy = truth.vertices_camera @ _true_color_matrix(truth).T
+    true_xy = true_xy[:, :2] / true_xy[:, 2:3]
+    tree = cKDTree(truth.contour)
+    anchors = prepared_anchor_sets(res)
+    wrong = 0
+    for vids, target, matched in zip(anchors, rs.target_xy, rs.matched):
+        _, j = tree.query(true_xy[vids])
+        d = np.linalg.norm(target - truth.contour[j], axis=1)
+        wrong += int(np.sum((d > 2 * interval) & matched))
+    return wrong
+
+
+def prepared_anchor_sets(res):
+    return _ANCHOR_SETS[res.reshape.segmentation is None]
+
+
+_ANCHOR_SETS: dict = {}
+
+
+def run(ctx) -> Section:
+    from humanmodel_addon.core.evaluation import model_contour_diff, model_coverage
+    from humanmodel_addon.core.raster import quads_to_triangles
+    from humanmodel_addon.core.reshaping import model_camera_vertices
+
+    prep = prepared(ctx)
+    template = prep.template
+    _ANCHOR_SETS[False] = prep.anchors.edge_sets
+    _ANCHOR_SETS[True] = (prep.anchors.edge_indices,)
+    tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
+    end = np.concatenate([template.part_vertices(p) for p in ("head", "hand_l", "hand_r", "foot_l", "foot_r")])
+    body = np.setdiff1d(np.arange(template.n_vertices), end)
+    people = participants(ctx)
+    rows = {m: [] for m, _ in MODES}
+    placed_template = []
+    for mode, _ in MODES:
+        for i, ((capture, truth), res) in enumerate(zip(people, results(ctx, mode))):
+            if isinstance(res, Exception):
+                rows[mode].append({"participant": i + 1, "error": str(res)})
+                continue
+            cam = model_camera_vertices(res.reshape, template, capture, repose=(mode == "ours_repose"))
+            cov = model_coverage(cam, tris, capture.calibration.color)
+            diff = model_contour_diff(cov, truth.contour, exclude=_end_part_filter(capture))["diff"]
+            true_cam = truth_in_reported_camera(capture, truth)
+            d, _ = cKDTree(true_cam).query(cam[body])
+            t = res.reshape.timings
+            rows[mode].append({
+                "participant": i + 1, "diff_px": diff, "mean_3d_mm": 1000 * float(d.mean()),
+                "p95_3d_mm": 1000 * float(np.percentile(d, 95)),
+                "wrong_matches": _wrong_matches(res, capture, truth, template),
+                "matches": int(sum(int(m.sum()) for m in res.reshape.matched)),
+                "seconds": float(t["placement"] + t["matching"] + t["targets"] + t["decoding"]),
+                "g": float(res.reshape.decode.g)})
+            if mode == "ours":
+                cam0 = res.reshape.placement.apply(template.vertices)
+                d0, _ = cKDTree(true_cam).query(cam0[body])
+                placed_template.append(1000 * float(d0.mean()))
+
+    def mean(mode, key):
+        vals = [r[key] for r in rows[mode] if key in r]
+        return float(np.mean(vals)) if vals else float("nan")
+
+    summary = {m: {k: mean(m, k) for k in ("diff_px", "mean_3d_mm", "p95_3d_mm", "wrong_matches", "seconds")}
+               for m, _ in MODES}
+    failures = {m: [r["participant"] for r in rows[m] if "error" in r] for m, _ in MODES}
+    ours_d = [r.get("diff_px", np.inf) for r in rows["ours"]]
+    kr_d = [r.get("diff_px", np.inf) for r in rows["kraevoy"]]
+    better_every = all(a < b for a, b in zip(ours_d, kr_d))
+    goals = [
+        ("ours mean Diff <= 1.0 px", summary["ours"]["diff_px"] <= 1.0, summary["ours"]["diff_px"]),
+        ("ours + true contour mean Diff <= 0.7 px", summary["truth"]["diff_px"] <= 0.7, summary["truth"]["diff_px"]),
+        ("ours better than Kraevoy for every participant", better_every,
+         sum(a < b for a, b in zip(ours_d, kr_d))),
+        ("placement + matching + decoding <= 1.5 s (mean)", summary["ours"]["seconds"] <= 1.5,
+         summary["ours"]["seconds"]),
+    ]
+    header = ["#"] + [label for _, label in MODES]
+    diff_table = [[i + 1] + [f"{rows[m][i]['diff_px']:.3f}" if "diff_px" in rows[m][i] else "failed"
+                             for m, _ in MODES] for i in range(len(people))]
+    diff_table.append(["mean"] + [f"{summary[m]['diff_px']:.3f}" for m, _ in MODES])
+    diff_table.append(["dissertation (real data)"] + [f"{DISSERTATION_DIFF[m]:.3f}" if m in DISSERTATION_DIFF
+                                                      else "" for m, _ in MODES])
+    mm_table = [[i + 1] + [f"{rows[m][i]['mean_3d_mm']:.1f} / {rows[m][i]['p95_3d_mm']:.1f}"
+                           if "mean_3d_mm" in rows[m][i] else "failed" for m, _ in MODES]
+                for i in range(len(people))]
+    mm_table.append(["mean"] + [f"{summary[m]['mean_3d_mm']:.1f} / {summary[m]['p95_3d_mm']:.1f}"
+                                for m, _ in MODES])
+    wm_table = [[i + 1] + [f"{rows[m][i]['wrong_matches']} / {rows[m][i]['matches']}"
+                           if "matches" in rows[m][i] else "failed" for m, _ in MODES]
+                for i in range(len(people))]
+    md = ("Model-contour Diff, px (§6.3.2; head, hands, feet excluded):\n\n" + md_table(header, diff_table)
+          + "\n3D distance from model vertices to the true posed mesh, mean / 95th percentile, mm "
+            "(end parts excluded):\n\n" + md_table(header, mm_table)
+          + f"\nThe placed template alone (no reshaping): mean {np.mean(placed_template):.1f} mm.\n\n"
+          + "Matches more than 2 resampling intervals from the truth's corresponding contour point "
+            "(wrong / matched anchors):\n\n" + md_table(header, wm_table)
+          + "\nTime for placement + matching + targets + decoding, s (mean): "
+          + ", ".join(f"{label} {summary[m]['seconds']:.3f}" for m, label in MODES) + "\n\n"
+          + "Goals:\n\n" + "".join(f"- {name}: {value:.3f} — {'met' if ok else 'NOT met'}\n"
+                                   for name, ok, value in goals)
+          + (f"\nFailures: {failures}\n" if any(failures.values()) else ""))
+    for name, ok, value in goals:
+        print(f"[reshaping] {name}: {value:.3f} {'met' if ok else 'NOT met'}")
+    return Section("reshaping", {"summary": summary, "participants": rows, "failures": failures,
+                                 "placed_template_mean_3d_mm": float(np.mean(placed_template)),
+                                 "goals": {n: bool(ok) for n, ok, _ in goals}}, md)

@@ -1,0 +1,82 @@
+"""Benchmark section: contour segmentation into eight paths (issue 6, dissertation §5.3).
+
+On the 10 participants: the silhouette's contour segmented with the
+capture's skeleton; armpits and crotch against the simulator's true corners
+(in pixels and in resampling intervals); the path order; the segmentation's
+time; the template's anchor sets.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from benchmarks.common import Section, md_table
+from benchmarks.population import participants
+from benchmarks.runs import prepared, results
+
+CORNERS = (("left_armpit", "armpit_left"), ("crotch", "crotch"), ("right_armpit", "armpit_right"))
+
+
+def _order_ok(seg, neck_x: float) -> bool:
+    """Left armpit right of the crotch, right of the right armpit; the left arm's top path right of the neck."""
+    la, cr, ra = (seg.corner_xy(n) for n in ("left_armpit", "crotch", "right_armpit"))
+    arm_left = seg.path_points(0)[:, 0].mean()
+    arm_right = seg.path_points(7)[:, 0].mean()
+    return bool(la[0] > cr[0] > ra[0] and arm_left > neck_x > arm_right and cr[1] > la[1])
+
+
+def run(ctx) -> Section:
+    from humanmodel_addon.core.camera import depth_points_to_color
+    from humanmodel_addon.core.segmentation import PATH_NAMES, segment_capture_contour
+    from humanmodel_addon.core.skeleton import JOINT_NAMES
+
+    people = participants(ctx)
+    ours = results(ctx, "ours")
+    rows, table = [], []
+    errors_px, errors_iv, times = [], [], []
+    for i, ((capture, truth), res) in enumerate(zip(people, ours)):
+        if isinstance(res, Exception):
+            rows.append({"participant": i + 1, "error": str(res)})
+            table.append([i + 1, "FAILED: " + str(res)[:60], "", "", "", "", ""])
+            continue
+        t0 = time.perf_counter()
+        seg = segment_capture_contour(res.contour, capture)
+        times.append(time.perf_counter() - t0)
+        jxy, _ = depth_points_to_color(capture.joints.positions, capture.calibration)
+        neck_x = jxy[JOINT_NAMES.index("ShoulderCenter"), 0]
+        errs = {}
+        for ours_name, truth_name in CORNERS:
+            e = float(np.linalg.norm(seg.corner_xy(ours_name) - np.asarray(truth.corners[truth_name]["xy"])))
+            errs[ours_name] = e
+            errors_px.append(e)
+            errors_iv.append(e / seg.interval)
+        ok = len(seg.paths) == 8 and all(len(p) > 0 for p in seg.paths) and _order_ok(seg, neck_x)
+        rows.append({"participant": i + 1, "paths": [len(p) for p in seg.paths], "order_ok": ok,
+                     "interval_px": seg.interval, "corner_error_px": errs})
+        table.append([i + 1, "yes" if ok else "NO", f"{seg.interval:.2f}",
+                      *(f"{errs[n]:.2f}" for n, _ in CORNERS), " ".join(str(len(p)) for p in seg.paths)])
+    anchors = prepared(ctx).anchors
+    summary = {
+        "segmented_in_order": int(sum(1 for r in rows if r.get("order_ok"))),
+        "participants": len(people),
+        "corner_error_px_mean": float(np.mean(errors_px)) if errors_px else None,
+        "corner_error_px_max": float(np.max(errors_px)) if errors_px else None,
+        "corner_error_intervals_max": float(np.max(errors_iv)) if errors_iv else None,
+        "segmentation_seconds_median": float(np.median(times)) if times else None,
+        "template_anchor_counts": anchors.counts(),
+    }
+    goal_ok = summary["corner_error_intervals_max"] is not None and summary["corner_error_intervals_max"] <= 2
+    md = (f"Contour of the full pipeline (silhouette stage) on {len(people)} simulated participants.\n\n"
+          + md_table(["#", "8 paths in order", "interval px", "left armpit err px", "crotch err px",
+                      "right armpit err px", "points per path"], table)
+          + f"\n- segmented into eight paths in the right order: {summary['segmented_in_order']} / {len(people)}\n"
+          f"- corner error: mean {summary['corner_error_px_mean']:.2f} px, worst {summary['corner_error_px_max']:.2f} px"
+          f" = {summary['corner_error_intervals_max']:.2f} resampling intervals (goal <= 2: "
+          f"{'met' if goal_ok else 'NOT met'})\n"
+          f"- segmentation time (median): {1000 * summary['segmentation_seconds_median']:.1f} ms\n\n"
+          "Template anchor sets (shipped template):\n\n"
+          + md_table(["set", "anchors"], [[n, c] for n, c in zip(PATH_NAMES, anchors.counts().values())]))
+    print(f"[segmentation] in order {summary['segmented_in_order']}/{len(people)}; corner error mean "
+          f"{summary['corner_error_px_mean']:.2f} px, worst {summary['corner_error_intervals_max']:.2f} intervals")
+    return Section("segmentation", {"summary": summary, "participants": rows}, md)
