@@ -59,7 +59,8 @@ Algorithm
    through the body part of the triangle the depth buffer holds there) — or,
    where the part does not match (another part is in front, or the part is the
    head, whose front is a face), a pull-push (multi-resolution) interpolation
-   of the known texels. The same pull-push fills the gutters between islands,
+   of the known texels of the same UV island. A last pull-push over the whole
+   atlas fills the gutters between islands,
    so bilinear filtering and mipmaps at UV seams mix in island colours, not
    black.
 
@@ -180,6 +181,14 @@ class UVLayout:
         per-vertex quantity (V,) at every texel (three entries per row).
     island : (S, S) bool
         Texels inside the layout (``texel`` as a mask).
+    island_labels : (S, S) int32
+        Connected UV island of every texel (8-connected), 0 outside the layout.
+    owner : (S, S) int32
+        For every texel the island of the nearest layout texel (the island
+        itself inside it): the gutter is split between the islands it borders.
+    owner_boxes : (I, 4) int32
+        ``(x, y, width, height)`` of the texels ``owner == i + 1`` (island
+        ``i + 1`` with its share of the gutter).
     seconds : float
         Time the rasterisation took.
     """
@@ -191,6 +200,9 @@ class UVLayout:
     triangle: np.ndarray
     interpolation: object
     island: np.ndarray
+    island_labels: np.ndarray
+    owner: np.ndarray
+    owner_boxes: np.ndarray
     seconds: float
 
 
@@ -317,8 +329,22 @@ def uv_layout(face_vertex_counts: np.ndarray, face_vertices: np.ndarray, face_uv
     n_vertices = int(verts.max()) + 1 if len(verts) else 0
     interp = sparse.csr_matrix((bary.ravel(), tv.ravel(), np.arange(0, 3 * len(texel) + 1, 3)),
                                shape=(len(texel), n_vertices))
+    island = r.triangle >= 0
+    n_islands, labels = cv2.connectedComponents(island.astype(np.uint8), connectivity=8)
+    labels = labels.astype(np.int32)
+    if island.any():
+        ny, nx = ndimage.distance_transform_edt(~island, return_distances=False, return_indices=True)
+        owner = labels[ny, nx]
+    else:
+        owner = labels
+    boxes = np.zeros((max(n_islands - 1, 0), 4), np.int32)
+    for i in range(1, n_islands):  # one bounding box per island (a handful), not per texel
+        rows = np.flatnonzero((owner == i).any(axis=1))
+        cols = np.flatnonzero((owner == i).any(axis=0))
+        boxes[i - 1] = (cols[0], rows[0], cols[-1] - cols[0] + 1, rows[-1] - rows[0] + 1)
     layout = UVLayout(size=size, texel=texel, texel_vertices=tv, barycentric=bary, triangle=tri,
-                      interpolation=interp, island=(r.triangle >= 0), seconds=time.perf_counter() - t0)
+                      interpolation=interp, island=island, island_labels=labels, owner=owner, owner_boxes=boxes,
+                      seconds=time.perf_counter() - t0)
     if cache:
         with _LAYOUT_LOCK:
             while len(_LAYOUT_CACHE) >= _LAYOUT_CACHE_SIZE:
@@ -504,8 +530,11 @@ def pull_push(colour: np.ndarray, known: np.ndarray, *, zero_outside: bool = Fal
     est = c / np.maximum(w, 1e-12)[..., None]
     for c, w in reversed(levels[:-1]):
         up = cv2.resize(est, (c.shape[1], c.shape[0]), interpolation=cv2.INTER_LINEAR).reshape(c.shape)
-        w1 = np.clip(w, 0.0, 1.0)[..., None]
-        est = c / np.maximum(w, 1e-12)[..., None] * w1 + up * (1.0 - w1)
+        # Coverage w is an area average of 0/1, so within [0, 1]: the level's own mean colour weighted
+        # by w is its premultiplied colour c, and the rest (1 - w) comes from the coarser estimate.
+        up *= (1.0 - w)[..., None]
+        up += c
+        est = up
     out = cv2.resize(est, (col.shape[1], col.shape[0]), interpolation=cv2.INTER_LINEAR).reshape(col.shape)
     np.copyto(out, col, where=kn[..., None])
     return out
@@ -667,8 +696,7 @@ def bake_texture(vertices_camera: np.ndarray, face_vertex_counts: np.ndarray, fa
     known = np.zeros(S * S, bool)
     known[kflat] = True
     if kidx.size:
-        filled_rgb = pull_push(rgb.reshape(S, S, 3), known.reshape(S, S), zero_outside=True)
-        atlas = cv2.convertScaleAbs(filled_rgb)  # rounds and saturates to uint8
+        atlas = cv2.convertScaleAbs(_fill(layout, rgb.reshape(S, S, 3), known.reshape(S, S)))  # rounds to uint8
     else:  # nothing seen at all: a neutral grey an artist can paint over
         atlas = np.full((S, S, 3), 128, np.uint8)
 
@@ -687,6 +715,33 @@ def bake_texture(vertices_camera: np.ndarray, face_vertex_counts: np.ndarray, fa
     return TextureResult(camera_uv=camera_uv, visible=visible, atlas=atlas, confidence=confidence,
                          observed=observed, filled=filled, mirrored=mirrored, source_pixel=source, params=params,
                          timings=timings)
+
+
+def _fill(layout: UVLayout, rgb: np.ndarray, known: np.ndarray) -> np.ndarray:
+    """Fill each UV island's unknown texels and its share of the gutter from that island's known texels.
+
+    Pull-push runs per island inside the bounding box of the island and its
+    gutter cell (:attr:`UVLayout.owner`), so the back of the head is filled
+    from the head's own colours, not from the shirt beside it in the atlas,
+    and a seam's gutter repeats the colours of its own side. An island with
+    nothing known (and anything left) is filled by one pull-push over the
+    whole atlas from everything filled before.
+    """
+    out = rgb
+    done = known.copy()
+    for i, (x, y, w, h) in enumerate(layout.owner_boxes):
+        region = layout.owner[y:y + h, x:x + w] == i + 1
+        sub_known = known[y:y + h, x:x + w] & region & layout.island[y:y + h, x:x + w]
+        todo = region & ~sub_known
+        if not sub_known.any() or not todo.any():
+            continue
+        local = np.where(sub_known[..., None], out[y:y + h, x:x + w], np.float32(0))
+        filled = pull_push(local, sub_known, zero_outside=True)
+        np.copyto(out[y:y + h, x:x + w], filled, where=todo[..., None])
+        done[y:y + h, x:x + w] |= todo
+    if done.all():
+        return out
+    return pull_push(out, done, zero_outside=True)
 
 
 #: Parts whose front may colour each other's back near their joint (limb chains; not the torso and
@@ -737,7 +792,8 @@ def _part_image(raster, part_v: np.ndarray, tris: np.ndarray, covered: np.ndarra
 
 
 def make_texture(template, result, capture, *, silhouette=None, size: int = DEFAULT_SIZE,
-                 params: TextureParams = TextureParams(), repose: Optional[bool] = None) -> TextureResult:
+                 params: TextureParams = TextureParams(), repose: Optional[bool] = None,
+                 contour: Optional[np.ndarray] = None) -> TextureResult:
     """The pipeline's texture stage: the reshaped model textured from its capture.
 
     Parameters
@@ -750,7 +806,7 @@ def make_texture(template, result, capture, *, silhouette=None, size: int = DEFA
         Its ``alpha`` (H, W) float32 matte and ``mask`` (H, W) bool keep the
         samples inside the person; anything with those two attributes works
         (e.g. a simulator's true matte). None: the model's own rendered
-        silhouette is the matte (the pipeline run on a given contour).
+        silhouette is the matte, unless ``contour`` is given.
     size : int
         Atlas side, texels.
     params : TextureParams
@@ -759,6 +815,11 @@ def make_texture(template, result, capture, *, silhouette=None, size: int = DEFA
         is posed the same way before projecting). Default: detected — the
         reshaping keeps ``posed_rest`` equal to the template's vertices unless
         it reposed.
+    contour : (K, 2) float64, optional
+        Without a silhouette, the region inside this closed outline (color
+        pixels ``(x, y)``) is the matte: the pipeline run on a given contour
+        (e.g. the true one, or one an artist corrected) then retouches into
+        it instead of into the model's own silhouette.
 
     Returns
     -------
@@ -775,10 +836,28 @@ def make_texture(template, result, capture, *, silhouette=None, size: int = DEFA
     if silhouette is not None:
         alpha = np.asarray(silhouette.alpha, np.float32)
         mask = np.asarray(silhouette.mask, bool)
+    elif contour is not None:
+        alpha = contour_matte(contour, capture.color.shape[1], capture.color.shape[0])
     parts, names = _template_parts(template)
     return bake_texture(cam, template.face_vertex_counts, template.face_vertices, template.face_uvs,
                         capture.color, k.matrix(), distortion=np.asarray(k.distortion, np.float64), alpha=alpha,
                         mask=mask, parts=parts, part_names=names, size=size, params=params)
+
+
+def contour_matte(contour: np.ndarray, width: int, height: int) -> np.ndarray:
+    """(H, W) float32 matte, 1 inside a closed outline and 0 outside (pixel centres, 1/16 px precision).
+
+    Parameters
+    ----------
+    contour : (K, 2) float
+        ``(x, y)`` pixels, closed (first point not repeated).
+    """
+    pts = np.asarray(contour, np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 2 or len(pts) < 3 or not np.all(np.isfinite(pts)):
+        raise HumanModelError(f"texture: expected a closed (K >= 3, 2) contour, got {pts.shape}")
+    img = np.zeros((int(height), int(width)), np.uint8)
+    cv2.fillPoly(img, [np.rint(pts * 16).astype(np.int32).reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=4)
+    return img.astype(np.float32)
 
 
 _PARTS_CACHE: dict = {}
