@@ -223,6 +223,43 @@ def match_path(points: np.ndarray, point_normals: np.ndarray, anchors: np.ndarra
     return PathMatch(states=states, point_of_anchor=one_to_one(states, log_e), log_probability=logp)
 
 
+def resample_path(points: np.ndarray, normals: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` points evenly spaced along an open path, with interpolated unit normals.
+
+    Returns
+    -------
+    points : (count, 2) float64
+    normals : (count, 2) float64
+    """
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(0.0, arc[-1], count)
+    pts = np.stack([np.interp(s, arc, points[:, c]) for c in range(2)], axis=1)
+    nrm = np.stack([np.interp(s, arc, normals[:, c]) for c in range(2)], axis=1)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+    return pts, nrm
+
+
+def match_spacing_path(points: np.ndarray, normals: np.ndarray, anchors: np.ndarray) -> tuple:
+    """Resample a contour path at the spacing of its (projected) anchors, never to fewer points than anchors.
+
+    Eq. 3.8's continuity (σ_C = 0.05 on the ratio of squared spacings)
+    expects one contour step per anchor step: with anchors ~1.5-2 contour
+    intervals apart (the template's silhouette vertices are spaced by its
+    mesh), matching the 3-px points directly would make every isometric
+    match cost hundreds per step and leave the choice to the penalty's
+    artefacts. The path keeps its shape (it is resampled along its own
+    arc length), only the sample spacing changes.
+    """
+    if len(anchors) < 2:
+        return points, normals
+    anchor_len = float(np.sum(np.linalg.norm(np.diff(anchors, axis=0), axis=1)))
+    path_len = float(np.sum(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+    spacing = anchor_len / (len(anchors) - 1)
+    count = max(len(anchors), int(round(path_len / max(spacing, 1e-9))) + 1)
+    return resample_path(points, normals, count)
+
+
 def anchor_targets_2d(points: np.ndarray, match: PathMatch) -> np.ndarray:
     """Image target of every anchor of the set: its matched point, or for an anchor
     that kept no point, the contour interpolated between its matched neighbours.

@@ -159,6 +159,8 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     t0 = time.perf_counter()
     result = reshape(prepared.template, prepared.anchors, prepared.encoding, capture, contour,
                      params=params.reshape)
+    if result.segmentation is not None:
+        warnings.extend(result.segmentation.warnings)
     yield step(2, t0)
 
     t0 = time.perf_counter()

@@ -36,7 +36,7 @@ import numpy as np
 from . import mean_value
 from .anchors import Anchors
 from .capture import NOT_TRACKED, Capture
-from .contour_matching import MatchingParams, anchor_targets_2d, match_path
+from .contour_matching import MatchingParams, anchor_targets_2d, match_path, match_spacing_path
 from .errors import HumanModelError
 from .mean_value.decoding import similarity_fit
 from .mesh import vertex_normals
@@ -75,6 +75,10 @@ class ReshapeParams:
         Pose the template's limbs to the participant's joint angles first.
     head_scale_from_face : bool
         Scale the head by the face tracker's scale when the capture has one.
+    match_anchor_spacing : bool
+        Resample each contour path at its anchors' spacing before matching
+        (see ``contour_matching.match_spacing_path``); False matches the
+        segmentation's 3-px points directly.
     matching, segmentation : the stages' parameters.
     mean_value : MeanValueParams
         The decode schedule. Default "fast" (vertex splits, then a few
@@ -87,6 +91,7 @@ class ReshapeParams:
     mode: str = "segmented"
     repose: bool = False
     head_scale_from_face: bool = True
+    match_anchor_spacing: bool = True
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
     mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(schedule="fast")
@@ -345,6 +350,8 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
                                                                                           pin_ends=False)
     for vids, (pts, nrm) in zip(sets, paths):
         a_xy = xy_all[vids]
+        if params.match_anchor_spacing:
+            pts, nrm = match_spacing_path(pts, nrm, a_xy)
         m = match_path(pts, nrm, a_xy, normals_cam[vids], unit=unit, params=match_params)
         anchor_xy.append(a_xy)
         target_xy.append(anchor_targets_2d(pts, m))

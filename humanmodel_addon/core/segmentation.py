@@ -112,6 +112,8 @@ class Segmentation:
         Pixel scale applied to the constants (1 at the reference distance).
     interval : float
         The resampling interval actually used, pixels.
+    warnings : tuple of str
+        What the segmentation had to work around (a hand or foot missing).
     """
 
     points: np.ndarray
@@ -121,6 +123,7 @@ class Segmentation:
     corners: dict
     scale: float
     interval: float
+    warnings: tuple = ()
 
     def path_points(self, k: int) -> np.ndarray:
         """(n_k, 2) points of path ``k``."""
@@ -176,13 +179,16 @@ def end_part_masks(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scal
 
 
 def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float, *,
-                   params: SegmentationParams = SegmentationParams()) -> list[np.ndarray]:
+                   params: SegmentationParams = SegmentationParams(),
+                   warnings: list | None = None) -> list[np.ndarray]:
     """The five paths of §5.3.1.2 as index arrays into ``points``.
 
     The walk starts on the head (the contour's start) and tests each point only
     against the *next* end part in contour order — head, left hand, left foot,
     right foot, right hand, head — so a point can never jump to a part that is
-    not adjacent (the continuity rules of §5.3.1.2).
+    not adjacent (the continuity rules of §5.3.1.2). A hand or foot missing
+    from the contour does not stop the walk: the path is cut at the contour
+    point nearest that part's joint, and a warning says so.
     """
     missing = [j for j in REQUIRED_JOINTS if j not in joints_xy or not np.all(np.isfinite(joints_xy[j]))]
     if missing:
@@ -201,9 +207,16 @@ def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scal
         while i < m and not masks[nxt, i]:
             i += 1
         if i >= m and nxt != 0:
-            raise HumanModelError(
-                f"could not find the {END_PARTS[nxt][0].replace('_', ' ')} on the contour (path "
-                f"{SKELETON_PATHS[k]}); expected the person in the initial pose with it apart from the body")
+            # The part is not on the contour (a hand or foot lost in the matte, or
+            # hidden against the body): cut at the contour point nearest its joint.
+            base = np.asarray(joints_xy[END_PARTS[nxt][1]], np.float64)
+            rest = np.arange(start, m)
+            i = int(rest[np.argmin(np.linalg.norm(points[rest] - base, axis=1))])
+            if warnings is not None:
+                warnings.append(f"the {END_PARTS[nxt][0].replace('_', ' ')} is not on the contour; "
+                                f"cut at the point nearest the {END_PARTS[nxt][1]} joint")
+            paths.append(np.arange(start, i))
+            continue
         paths.append(np.arange(start, i))
         if nxt == 0:
             break
@@ -245,7 +258,8 @@ def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *,
     interval = params.interval_px * scale
     points = resample_closed(contour, interval)
     normals = contour_normals(points, step=1)
-    five = skeleton_paths(points, joints_xy, scale, params=params)
+    warnings: list[str] = []
+    five = skeleton_paths(points, joints_xy, scale, params=params, warnings=warnings)
 
     paths, corners = [], {}
     for k, path in enumerate(five):
@@ -266,7 +280,7 @@ def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *,
         labels[idx] = PATH_NAMES.index({"left_armpit": "left_wrist_to_left_armpit", "crotch": "left_ankle_to_crotch",
                                          "right_armpit": "right_ankle_to_right_armpit"}[name])
     return Segmentation(points=points, normals=normals, labels=labels, paths=tuple(paths), corners=corners,
-                        scale=scale, interval=interval)
+                        scale=scale, interval=interval, warnings=tuple(warnings))
 
 
 def require_enough_points(segmentation: Segmentation, anchor_counts: np.ndarray) -> None:

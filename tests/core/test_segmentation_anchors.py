@@ -134,3 +134,14 @@ def test_a_path_without_corner_is_a_clear_error():
               "WristRight": at(200, 140), "HandRight": at(200, 190)}
     with pytest.raises(HumanModelError, match="armpit"):
         segment_contour(contour, joints)
+
+
+def test_a_hand_missing_from_the_contour_is_cut_at_its_wrist(template, anchors):
+    joints = _template_case(template, anchors)
+    # The hand's region misses the contour (as when the matte loses a hand): the
+    # wrist reads 60 px outside the arm, pointing away from it.
+    joints["WristLeft"] = joints["WristLeft"] + np.array([0.0, -60.0])
+    joints["HandLeft"] = joints["WristLeft"] + np.array([0.0, -30.0])
+    seg = segment_contour(anchors.contour, joints)
+    assert len(seg.paths) == 8 and all(len(p) for p in seg.paths)
+    assert any("hand left" in w for w in seg.warnings)
