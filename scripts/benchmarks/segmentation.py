@@ -34,7 +34,7 @@ def run(ctx) -> Section:
     people = participants(ctx)
     ours = results(ctx, "ours")
     rows, table = [], []
-    errors_px, errors_iv, times = [], [], []
+    errors_px, errors_iv, times, errors_true = [], [], [], []
     for i, ((capture, truth), res) in enumerate(zip(people, ours)):
         if isinstance(res, Exception):
             rows.append({"participant": i + 1, "error": str(res)})
@@ -52,10 +52,17 @@ def run(ctx) -> Section:
             errors_px.append(e)
             errors_iv.append(e / seg.interval)
         ok = len(seg.paths) == 8 and all(len(p) > 0 for p in seg.paths) and _order_ok(seg, neck_x)
+        # the same segmentation on the simulator's true contour: the segmentation's own accuracy
+        seg_t = segment_capture_contour(truth.contour, capture)
+        errs_t = {n: float(np.linalg.norm(seg_t.corner_xy(n) - np.asarray(truth.corners[tn]["xy"])))
+                  for n, tn in CORNERS}
+        errors_true.extend(e / seg_t.interval for e in errs_t.values())
         rows.append({"participant": i + 1, "paths": [len(p) for p in seg.paths], "order_ok": ok,
-                     "interval_px": seg.interval, "corner_error_px": errs})
+                     "interval_px": seg.interval, "corner_error_px": errs, "corner_error_px_true_contour": errs_t,
+                     "warnings": list(seg.warnings)})
         table.append([i + 1, "yes" if ok else "NO", f"{seg.interval:.2f}",
-                      *(f"{errs[n]:.2f}" for n, _ in CORNERS), " ".join(str(len(p)) for p in seg.paths)])
+                      *(f"{errs[n]:.2f} ({errs_t[n]:.2f})" for n, _ in CORNERS),
+                      " ".join(str(len(p)) for p in seg.paths)])
     anchors = prepared(ctx).anchors
     summary = {
         "segmented_in_order": int(sum(1 for r in rows if r.get("order_ok"))),
@@ -64,16 +71,19 @@ def run(ctx) -> Section:
         "corner_error_px_max": float(np.max(errors_px)) if errors_px else None,
         "corner_error_intervals_max": float(np.max(errors_iv)) if errors_iv else None,
         "segmentation_seconds_median": float(np.median(times)) if times else None,
+        "corner_error_intervals_max_true_contour": float(np.max(errors_true)) if errors_true else None,
         "template_anchor_counts": anchors.counts(),
     }
     goal_ok = summary["corner_error_intervals_max"] is not None and summary["corner_error_intervals_max"] <= 2
     md = (f"Contour of the full pipeline (silhouette stage) on {len(people)} simulated participants.\n\n"
-          + md_table(["#", "8 paths in order", "interval px", "left armpit err px", "crotch err px",
-                      "right armpit err px", "points per path"], table)
+          + md_table(["#", "8 paths in order", "interval px", "left armpit err px (true contour)",
+                      "crotch err px (true contour)", "right armpit err px (true contour)", "points per path"], table)
           + f"\n- segmented into eight paths in the right order: {summary['segmented_in_order']} / {len(people)}\n"
           f"- corner error: mean {summary['corner_error_px_mean']:.2f} px, worst {summary['corner_error_px_max']:.2f} px"
           f" = {summary['corner_error_intervals_max']:.2f} resampling intervals (goal <= 2: "
           f"{'met' if goal_ok else 'NOT met'})\n"
+          f"- on the simulator's true contour (in brackets above): worst "
+          f"{summary['corner_error_intervals_max_true_contour']:.2f} intervals — what the silhouette adds is the rest\n"
           f"- segmentation time (median): {1000 * summary['segmentation_seconds_median']:.1f} ms\n\n"
           "Template anchor sets (shipped template):\n\n"
           + md_table(["set", "anchors"], [[n, c] for n, c in zip(PATH_NAMES, anchors.counts().values())]))
