@@ -201,15 +201,21 @@ def _picture(template, cam, capture, tex, path):
     conf[..., 1] = np.rint(tex.confidence * 255).astype(np.uint8)
     conf[tex.mirrored] = (60, 90, 200)
     conf[tex.filled & ~tex.mirrored] = (200, 60, 60)
-    side = H
+    # Crop the three renders to the person and the model, with a margin, so the body is large.
+    seen = (front.any(axis=2) | back.any(axis=2))
+    ys, xs = np.nonzero(seen)
+    x0, x1 = max(0, xs.min() - 20), min(W, xs.max() + 21)
+    y0, y1 = max(0, ys.min() - 20), min(H, ys.max() + 21)
+    crops = [img[y0:y1, x0:x1] for img in (capture.color, front, back)]
+    side = y1 - y0
     atlas_small = cv2.resize(tex.atlas, (side, side), interpolation=cv2.INTER_AREA)
     conf_small = cv2.resize(conf, (side, side), interpolation=cv2.INTER_NEAREST)
-    row = np.concatenate([capture.color, front, back, atlas_small, conf_small], axis=1)
-    labels = ["capture", "model, textured (capture camera)", "model from behind (filled)", "atlas",
-              "green: observed x confidence, blue: mirrored, red: pull-push"]
+    panels = crops + [atlas_small, conf_small]
+    row = np.concatenate(panels, axis=1)
+    labels = ["capture", "textured model", "from behind", "atlas", "confidence / filled"]
     x = 0
-    for img, text in zip([capture.color, front, back, atlas_small, conf_small], labels):
-        cv2.putText(row, text, (x + 6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    for img, text in zip(panels, labels):
+        cv2.putText(row, text, (x + 4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
         x += img.shape[1]
     path.parent.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(path), cv2.cvtColor(row, cv2.COLOR_RGB2BGR))
@@ -373,6 +379,9 @@ def run(ctx) -> Section:
         f"{'met' if rows['seconds']['total']['max'] <= GOAL_SECONDS else 'NOT met by the slowest'}. "
         f"The UV layout is rasterised once per template and size ({layout_cold:.2f} s in this run) and cached.\n",
         "\n### Pictures (ours)\n\n",
+        "Capture, the model textured with the baked atlas in the capture camera, the model turned half a turn "
+        "(the back is invented: mirrored front colours per body part, pull-push elsewhere), the atlas, and its "
+        "confidence map (green = observed, brightness = confidence; blue = mirrored; red = pull-push).\n\n",
     ]
     for e in rows["participants"]:
         if "picture" in e:

@@ -279,3 +279,34 @@ def test_texture_make_texture_on_a_pipeline_result(sample, tmp_path_factory):
     assert np.all((tex.camera_uv >= 0) & (tex.camera_uv <= 1))
     assert 0.3 < tex.visible.mean() < 0.8
     assert set(tex.timings) >= {"projection", "retouching", "baking", "total"}
+
+
+def test_texture_fill_stays_inside_each_uv_island():
+    # Two planes side by side in the image (left red, right blue), each its own UV island; the lower
+    # half of each is hidden behind a third plane (another part, so no mirror): its texels are filled
+    # from their own island only, and each island's gutter share repeats its own colour.
+    left = _grid(4, -0.3, -0.02, -0.25, 0.25, 2.0, 0.02, 0.40)
+    right = _grid(4, 0.02, 0.3, -0.25, 0.25, 2.0, 0.60, 0.98)
+    cover = _grid(2, -0.2, 0.2, 0.0, 0.13, 1.5, 0.45, 0.55)
+    verts, counts, fv, fuv = _mesh(left, right, cover)
+    img = np.zeros((H, W, 3), np.uint8)
+    img[:, : W // 2] = (255, 0, 0)
+    img[:, W // 2:] = (0, 0, 255)
+    parts = np.zeros(len(verts), np.int16)
+    parts[-len(cover[0]):] = 1
+    res = texture.bake_texture(verts, counts, fv, fuv, img, K, size=64, parts=parts, part_names=("torso", "head"),
+                               alpha=np.ones((H, W), np.float32))
+    lay = texture.uv_layout(counts, fv, fuv, size=64)
+    assert res.filled[:, :27].any() and res.filled[:, 38:].any()
+    for cols, colour in ((slice(0, 27), (255, 0, 0)), (slice(38, 64), (0, 0, 255))):
+        own = np.zeros((64, 64), bool)
+        own[:, cols] = True
+        assert np.all(res.atlas[own & (lay.owner == lay.owner[32, cols.start + 5])] == colour)
+
+
+def test_texture_contour_matte_fills_the_outline():
+    square = np.array([[10.0, 10.0], [30.0, 10.0], [30.0, 20.0], [10.0, 20.0]])
+    m = texture.contour_matte(square, 40, 30)
+    assert m.dtype == np.float32 and m.shape == (30, 40)
+    assert m[15, 20] == 1 and m[5, 5] == 0 and m[15, 35] == 0
+    assert abs(m.sum() - 21 * 11) <= 21 + 11  # area of the square, up to its boundary pixels
