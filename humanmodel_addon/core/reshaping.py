@@ -94,7 +94,8 @@ class ReshapeParams:
     match_anchor_spacing: bool = True
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
-    mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(schedule="fast")
+    mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(
+        schedule="fast", direct=True, final_gn_iterations=4, refactor_steps=2)
 
     def __post_init__(self):
         if self.mode not in ("segmented", "kraevoy"):

@@ -2,9 +2,10 @@
 
 Anchors: the template's own anchor file (edge anchors + end anchors of head,
 hands and feet) when it exists and matches the mesh, else a silhouette-like set
-chosen here. Targets: SYNTHETIC pseudo-participants made by smooth anchor
-displacements (hip widening, arm thickening, height scale), seeded, until the
-reshaping issue provides real contour-matched targets.
+chosen here. Targets: the reshaping stage's contour-matched anchor targets
+of the 10 benchmark participants; without them (no reshaping stage or other
+anchors), SYNTHETIC pseudo-participants made by smooth anchor displacements
+(hip widening, arm thickening, height scale), seeded.
 """
 from __future__ import annotations
 
@@ -96,6 +97,19 @@ def _peer_arap(V, tris, anchors, targets):
     return np.asarray(arap.solve(targets, V.copy()))
 
 
+def reshaping_targets(ctx, anchors):
+    """The benchmark participants' anchor targets from the reshaping stage (ours), when they match these anchors."""
+    try:
+        from benchmarks.runs import prepared, results
+    except ImportError:
+        return [], ""
+    if not np.array_equal(np.unique(anchors), prepared(ctx).encoding.anchor_indices):
+        return [], ""
+    people = [(f"participant {i + 1} (reshaping targets)", res.reshape.anchor_targets)
+              for i, res in enumerate(results(ctx, "ours")) if not isinstance(res, Exception)]
+    return people, "the reshaping stage's anchor targets for the benchmark participants (mode 'ours')"
+
+
 def run(ctx) -> Section:
     path = ctx.repo_root / "templates" / "human_template.npz"
     if not path.exists():
@@ -126,7 +140,10 @@ def run(ctx) -> Section:
     free = np.ones(V.shape[0], bool)
     free[anchors] = False
     G_full = decoding.Objective(enc.full_rings(), free)
-    people = pseudo_participants(V, anchors)
+    people, target_source = reshaping_targets(ctx, anchors)
+    if not people:
+        people, target_source = pseudo_participants(V, anchors), rows["targets"]
+    rows["targets"] = target_source
     table = []
     per = []
     for k, (desc, A) in enumerate(people):
@@ -166,8 +183,7 @@ def run(ctx) -> Section:
     md = (f"Template: {V.shape[0]} vertices, {counts.size} faces; {anchors.size} anchors from {anchor_source}. "
           f"Hierarchy: {enc.n_rounds} rounds down to a base mesh of {int(enc.base_present.sum())} vertices. "
           f"Cache {rows['cache_mb']:.1f} MB, loaded in {t_load:.3f} s.\n\n"
-          "**Targets are SYNTHETIC** (smooth anchor displacements, seed "
-          f"{PARTICIPANT_SEED}) until the reshaping issue provides contour-matched targets.\n\n"
+          f"Targets: {rows['targets']}.\n\n"
           + md_table(["measure", "measured", "goal"], goal)
           + "\nSchedules: fast = splits then 4 Gauss-Newton steps (sparse LU at steps 1-2, steps 3-4 reuse it); flat = 9 Gauss-Newton "
           "steps (sparse LU refactored every step) from the template's coordinates, no hierarchy; dissertation = GN x7 after every 3% of splits "
