@@ -171,8 +171,10 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
         except ImportError:
             warnings.append("the texture stage is not available in this build; the model has no texture")
         else:
+            # without a matte (a given contour), the contour itself keeps samples inside the person
             tex = texture_stage.make_texture(prepared.template, result, capture, silhouette=silhouette,
-                                             size=params.texture_size)
+                                             size=params.texture_size, repose=params.reshape.repose,
+                                             contour=None if silhouette is not None else contour)
     yield step(3, t0)
 
     t0 = time.perf_counter()
