@@ -136,13 +136,37 @@ def _shade_textured(raster, template, atlas):
 # --------------------------------------------------------------------------------------------------
 # metrics
 
+def body_region(capture, truth):
+    """(H, W) bool: the image less the head, hands and feet, which §6.3 leaves out of every evaluation.
+
+    The end parts are cut by the segmentation's own rule (§5.3.1.2: within
+    80/50 px, scaled by distance, of the neck/wrists/ankles in the direction of
+    the head/hands/feet), on the simulator's true joints.
+    """
+    from humanmodel_addon.core.camera import depth_points_to_color
+    from humanmodel_addon.core.segmentation import SegmentationParams, end_part_masks, pixel_scale
+    from humanmodel_addon.core.skeleton import JOINT_NAMES
+
+    H, W = truth.alpha.shape
+    xy, z = depth_points_to_color(truth.joints, capture.calibration)
+    joints_xy = {n: xy[i] for i, n in enumerate(JOINT_NAMES)}
+    scale = pixel_scale(float(np.mean(z[[0, 2]])), capture.calibration.color.fx)
+    gx, gy = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    pix = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    return ~end_part_masks(pix, joints_xy, scale, SegmentationParams()).any(axis=0).reshape(H, W)
+
+
 def false_rates(template, cam, capture, truth, tex):
-    """§6.3.3 rates of the baked atlas, the camera-UV layer and the plain projection (no retouching)."""
+    """§6.3.3 rates of the baked atlas, the camera-UV layer and the plain projection (no retouching).
+
+    Head, hands and feet are left out (:func:`body_region`), as in §6.3.
+    """
     H, W = truth.alpha.shape
     K = capture.calibration.color.matrix()
     r = _render_corners(template, cam, K, W, H)
-    model = r.covered
-    true_mask = truth.alpha >= 0.5
+    region = body_region(capture, truth)
+    model = r.covered & region
+    true_mask = (truth.alpha >= 0.5) & region
     true_bg = ~true_mask.ravel()
     out = {"plain": evaluation.texture_false_rates(model, true_mask)}
     uv = r.interpolate(template.face_uvs.astype(np.float64))[model]
