@@ -72,6 +72,7 @@ import numpy as np
 
 from .capture import TRACKED, Calibration, Capture, Face, Joints, load_capture, save_capture
 from .errors import HumanModelError
+from .mesh import vertex_normals
 from .raster import quads_to_triangles, rasterize
 from .simulation.kinect import (KINECT_SIZE, CameraPlacement, Misregistration, burrus_calibration,
                                 camera_rotation, project, template_to_camera, true_calibration)
@@ -261,16 +262,6 @@ def _rotation(axis, angle_rad: float) -> np.ndarray:
     k = k / np.linalg.norm(k)
     kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
     return np.eye(3) + np.sin(angle_rad) * kx + (1 - np.cos(angle_rad)) * kx @ kx
-
-
-def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals, (V, 3), outward for counter-clockwise faces."""
-    p = vertices[triangles]
-    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    out = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(out, triangles[:, k], n)
-    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
 
 
 def _smooth_noise(points: np.ndarray, rng: np.random.Generator, *, wavelength_m: float, terms: int = 6) -> np.ndarray:
