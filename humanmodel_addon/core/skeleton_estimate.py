@@ -52,7 +52,6 @@ or too few pixels of a limb, raises :class:`HumanModelError`.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 
 import cv2
@@ -91,6 +90,9 @@ _CAPSULE_INDEX = {c[0]: i for i, c in enumerate(_CAPSULES)}
 #: toward it, frontal). The ankles are read on the calf, above the foot, whose top the camera sees from
 #: above (a frontal view of the template does not), so the foot would pull the reading toward the camera.
 _DEPTH_ANCHORS = {"AnkleLeft": ("KneeLeft", 0.3), "AnkleRight": ("KneeRight", 0.3)}
+
+#: Half-width of the midline strip searched for the crotch, as a fraction of the stature.
+CROTCH_STRIP = 0.012
 
 #: Joints whose depth is read with a fitted plane (the arms, which slope toward the camera); the
 #: others use the median depth around them (a plane over the crotch or the belly extrapolates badly).
@@ -168,6 +170,7 @@ class _TemplateModel:
     sole: float  # lowest vertex Z
     hand_tip: np.ndarray  # (2,) frontal distance from HandLeft/HandRight to the fingertips along the forearm
     depth_offset: np.ndarray  # (20,) joint Y minus the median front-surface Y around it
+    crotch: float  # height of the top of the gap between the legs above the soles
 
 
 def _frontal(p: np.ndarray) -> np.ndarray:
@@ -194,17 +197,17 @@ def _front_buffer(points: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarr
     return centres, ymin
 
 
-@functools.lru_cache(maxsize=4)
-def _template_model_cached(key: int) -> _TemplateModel:
-    return _build_template_model(_TEMPLATES[key])
-
-
-_TEMPLATES: dict[int, Template] = {}
+#: Template models by template identity; the template is kept so its id stays unique.
+_MODELS: dict[int, tuple[Template, _TemplateModel]] = {}
 
 
 def _template_model(template: Template) -> _TemplateModel:
-    _TEMPLATES[id(template)] = template
-    return _template_model_cached(id(template))
+    hit = _MODELS.get(id(template))
+    if hit is None or hit[0] is not template:
+        if len(_MODELS) >= 4:
+            _MODELS.clear()
+        hit = _MODELS[id(template)] = (template, _build_template_model(template))
+    return hit[1]
 
 
 def _build_template_model(template: Template) -> _TemplateModel:
@@ -223,12 +226,27 @@ def _build_template_model(template: Template) -> _TemplateModel:
     anchors = _depth_anchors(_frontal(joints))
     offsets = np.array([p[1] - _surface_depth(centres, ymin, a, radius, plane=n in _PLANE_JOINTS)
                         for n, p, a in zip(JOINT_NAMES, joints, anchors)])
+    crotch = _crotch_height(_frontal(v) - [0.0, sole], 0.0, stature)
     return _TemplateModel(joints=joints, stature=stature, sole=sole, hand_tip=np.array(tips),
-                          depth_offset=offsets)
+                          depth_offset=offsets, crotch=float("nan") if crotch is None else crotch)
 
 
 # --------------------------------------------------------------------------------------------------
 # geometry helpers
+
+
+def _crotch_height(xz: np.ndarray, mid_x: float, stature: float) -> float | None:
+    """Height of the crotch: the lowest point on the midline above knee height (None if there is none).
+
+    ``xz`` are frontal points with the soles at Z = 0. The midline strip is
+    narrower than the gap between the knees in the initial pose, so the first
+    body point met going up it is the crotch.
+    """
+    strip = (np.abs(xz[:, 0] - mid_x) < CROTCH_STRIP * stature) & (xz[:, 1] > 0.3 * stature) \
+        & (xz[:, 1] < 0.65 * stature)
+    if strip.sum() < 3:
+        return None
+    return float(np.percentile(xz[strip, 1], 2.0))
 
 
 def _depth_anchors(joints2: np.ndarray) -> np.ndarray:
@@ -385,6 +403,12 @@ def estimate_joints(capture: Capture, *, params: SkeletonEstimateParams = Skelet
         raise HumanModelError("cannot estimate a skeleton: no body pixels at the trunk's height")
     mid_x = float(np.median(q[band, 0]))
     joints2 = s * _frontal(tj) + np.array([mid_x, bottom])  # (20, 2) current frontal joints
+    # The pelvis height varies with the body's proportions more than stature says: read it at the crotch.
+    crotch = _crotch_height(q - [0.0, bottom], mid_x, top - bottom)
+    if crotch is not None and np.isfinite(model.crotch):
+        shift = crotch - s * model.crotch
+        if abs(shift) < 0.06 * s * model.stature:
+            joints2[[_J["HipCenter"], _J["HipLeft"], _J["HipRight"]], 1] += shift
     initial = joints2.copy()
 
     a_idx = np.array([_J[c[1]] for c in _CAPSULES])
