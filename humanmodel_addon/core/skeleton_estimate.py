@@ -23,7 +23,9 @@ Method
 3. **Global fit.** Stature = top of the head to the lowest point; the
    template's joints are scaled by stature / template height, the feet put on
    the lowest point and the midline on the median lateral position of the
-   trunk band.
+   trunk band; the pelvis joints are moved to the measured crotch height
+   (the top of the gap between the legs), which proportions vary more than
+   stature does.
 4. **Limbs in the frontal plane.** Each frontal point (X, Z) goes to the
    nearest capsule of a bone of the current skeleton (distance to the
    segment minus the capsule's radius). Per limb, a line is fitted to the
@@ -36,9 +38,11 @@ Method
    joints stay where the scaled template puts them, moved with the midline.
    Assignment and fitting alternate ``iterations`` times.
 5. **Depth.** A joint lies inside the body: its depth is the median depth of
-   the cloud within ``depth_radius_m`` (frontal distance) of it plus the
+   the cloud within ``depth_radius_m`` (frontal distance) of it (for the
+   arms, which slope toward the camera, a plane fitted there instead; the
+   ankles are read on the calf just above, away from the foot) plus the
    template's offset from its own visible front surface at that joint (a
-   front-view depth buffer of the template vertices, same radius), scaled.
+   front-view depth buffer of the template vertices, read the same way), scaled.
 
 States: ``TRACKED`` for joints found from the mask's geometry (head,
 elbows, wrists, hands, knees, ankles, feet), ``INFERRED`` for joints placed by
