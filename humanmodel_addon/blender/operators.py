@@ -1,18 +1,93 @@
-"""Operators: thin adapters that call the core and write to Blender once, at the end."""
+"""Operators: thin adapters that call the core and write to Blender once, at the end.
+
+Input problems (no capture, no template, a mesh that cannot serve, Edit
+Mode) are answered by ``{'CANCELLED'}`` with an ``ERROR`` report from
+``execute`` rather than a failing ``poll``: scripts and the batch job then get
+a clear message instead of a poll exception. The panel shows the same reason
+under a greyed button (:func:`why_not_build` and friends), so every disabled
+button still says why. ``poll`` itself only refuses what no input can fix
+(missing compiled libraries), with ``poll_message_set``.
+"""
 from __future__ import annotations
 
 import logging
+import pathlib
 
 import bpy
 
 from ..core.errors import HumanModelError
-from . import template_io
+from . import (captures, dependencies, image_io, model_io, preferences, previews, properties, runtime,
+               template_io, user_template)
+from .progress import ProgressReporter
 
 log = logging.getLogger(__name__)
 
 
 def _active_layer_collection(context) -> bpy.types.Collection:
     return context.view_layer.active_layer_collection.collection
+
+
+def _fail(op, context, message: str) -> set:
+    """Report a domain error and cancel (the scene is left as it was)."""
+    op.report({"ERROR"}, message)
+    runtime.state(context.scene).last_message = message
+    log.info("cancelled: %s", message)
+    return {"CANCELLED"}
+
+
+def _unexpected(op, context, what: str, err: Exception) -> set:
+    log.exception("%s failed", what)
+    return _fail(op, context, f"Unexpected error while {what}: {type(err).__name__}: {err} (see the console)")
+
+
+def _pipeline_poll(cls) -> bool:
+    ready, why = dependencies.pipeline_ready()
+    if not ready:
+        cls.poll_message_set(why)
+    return ready
+
+
+# --------------------------------------------------------------------------------------------------
+# readiness, shared with the panel
+
+
+def why_not_build(context) -> str:
+    st = runtime.state(context.scene)
+    if st.running:
+        return "A build is running (Esc cancels it)"
+    if st.capture is None:
+        return "No capture: load the sample, import a capture folder, or capture live"
+    return user_template.why_not_template(context)
+
+
+def why_not_apply(context) -> str:
+    st = runtime.state(context.scene)
+    if st.running:
+        return "A build is running"
+    why = user_template.why_not_template(context)
+    if why:
+        return why
+    if st.result is None:
+        return "Nothing to apply yet: Build HumanModel first"
+    body = user_template.pick_body(context)
+    if st.result_body and body is not None and body.name != st.result_body:
+        return f"The result was built for {st.result_body!r}, not {body.name!r}: build again"
+    return ""
+
+
+def why_not_reset(context) -> str:
+    if context.mode != "OBJECT":
+        return "Switch to Object Mode first"
+    body = user_template.pick_body(context)
+    if body is None or body.type != "MESH":
+        return "No template picked"
+    if not model_io.is_applied(body):
+        return f"{body.name!r} holds no HumanModel result"
+    return ""
+
+
+# --------------------------------------------------------------------------------------------------
+# template and capture
 
 
 class HUMANMODEL_OT_add_template(bpy.types.Operator):
@@ -33,12 +108,9 @@ class HUMANMODEL_OT_add_template(bpy.types.Operator):
         try:
             body, rig = template_io.append_shipped_template(_active_layer_collection(context))
         except HumanModelError as err:
-            self.report({"ERROR"}, str(err))
-            return {"CANCELLED"}
+            return _fail(self, context, str(err))
         except Exception as err:  # unexpected: keep the traceback in the log
-            log.exception("adding the template failed")
-            self.report({"ERROR"}, f"Unexpected error while adding the template: {err}")
-            return {"CANCELLED"}
+            return _unexpected(self, context, "adding the template", err)
         for o in context.view_layer.objects:
             o.select_set(False)
         body.select_set(True)
@@ -47,4 +119,425 @@ class HUMANMODEL_OT_add_template(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (HUMANMODEL_OT_add_template,)
+def _set_capture(context, capture, warnings, source: str) -> None:
+    st = runtime.state(context.scene)
+    st.capture, st.capture_warnings, st.capture_source = capture, list(warnings), source
+    st.result = None
+    context.scene.humanmodel.capture_path = source
+    h, w = capture.color.shape[:2] if capture.color is not None else (0, 0)
+    context.scene.humanmodel.status = f"Capture loaded: {pathlib.Path(source).name} ({w}x{h})"
+
+
+class HUMANMODEL_OT_load_sample(bpy.types.Operator):
+    """Load the sample capture shipped with the add-on (a simulated participant)"""
+
+    bl_idname = "humanmodel.load_sample"
+    bl_label = "Load Sample Capture"
+    bl_options = {"REGISTER"}
+
+    def execute(self, context):
+        try:
+            capture, warnings = captures.load_any(captures.SAMPLE_CAPTURE)
+        except HumanModelError as err:
+            return _fail(self, context, str(err))
+        except Exception as err:
+            return _unexpected(self, context, "loading the sample capture", err)
+        _set_capture(context, capture, warnings, str(captures.SAMPLE_CAPTURE))
+        for w in warnings:
+            self.report({"WARNING"}, w)
+        return {"FINISHED"}
+
+
+class HUMANMODEL_OT_import_capture(bpy.types.Operator):
+    """Import a capture folder, a TUM RGB-D sequence or a fakenect recording"""
+
+    bl_idname = "humanmodel.import_capture"
+    bl_label = "Import Capture"
+    bl_options = {"REGISTER"}
+
+    directory: bpy.props.StringProperty(name="Folder", subtype="DIR_PATH")
+    format: bpy.props.EnumProperty(name="Format", items=captures.FORMATS, default="AUTO")
+
+    def invoke(self, context, event):
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        if not self.directory:
+            return _fail(self, context, "No capture folder given")
+        folder = pathlib.Path(bpy.path.abspath(self.directory))
+        try:
+            capture, warnings = captures.load_any(folder, self.format)
+        except HumanModelError as err:
+            return _fail(self, context, f"Cannot load {folder.name or folder}: {err}")
+        except Exception as err:
+            return _unexpected(self, context, f"importing {folder}", err)
+        _set_capture(context, capture, warnings, str(folder))
+        for w in warnings:
+            self.report({"WARNING"}, w)
+        return {"FINISHED"}
+
+
+_discovered: list = []  # [(time, devices)]: the panel redraws often, USB discovery is not free
+
+
+def _real_devices() -> list:
+    import time
+
+    from .. import devices
+
+    if not _discovered or time.monotonic() - _discovered[0][0] > 5.0:
+        found = [d for d in devices.discover() if d.key in ("kinect_v1", "kinect_v2", "azure") and d.available]
+        _discovered[:] = [(time.monotonic(), found)]
+    return _discovered[0][1]
+
+
+class HUMANMODEL_OT_capture_live(bpy.types.Operator):
+    """Capture from the connected device: stand in the initial pose and hold it until the capture is taken"""
+
+    bl_idname = "humanmodel.capture_live"
+    bl_label = "Capture Live"
+    bl_options = {"REGISTER"}
+
+    _timer = None
+    _source = None
+    _session = None
+    _progress = None
+
+    @classmethod
+    def device_key(cls, context):
+        prefs = preferences.preferences()
+        backend = prefs.device_backend if prefs is not None else "AUTO"
+        if backend == "SIMULATED":
+            return "simulated", ""
+        wanted = {"KINECT_V1": "kinect_v1", "KINECT_V2": "kinect_v2", "AZURE": "azure"}.get(backend)
+        try:
+            found = _real_devices()
+        except Exception as err:  # discovery never takes the UI down
+            return None, f"device discovery failed: {err}"
+        for d in found:
+            if wanted in (None, d.key):
+                return d.key, ""
+        return None, ("No capture device found (set Preferences > Device to Simulated to try the workflow "
+                      "without one)")
+
+    @classmethod
+    def poll(cls, context):
+        if not _pipeline_poll(cls):
+            return False
+        if bpy.app.background:
+            cls.poll_message_set("Live capture needs the Blender window")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        key, why = self.device_key(context)
+        if key is None:
+            return _fail(self, context, why)
+        try:
+            from .. import devices
+            from ..core.capture_session import CaptureSession
+            from ..core.pose import template_pose_ranges
+            from ..core.template import load_template
+
+            self._source = devices.open_source(key)
+            self._session = CaptureSession(template_pose_ranges(load_template()),
+                                           calibration=self._source.calibration, device=key)
+        except HumanModelError as err:
+            self._close()
+            return _fail(self, context, str(err))
+        except Exception as err:
+            self._close()
+            return _unexpected(self, context, "opening the device", err)
+        self._progress = ProgressReporter(context)
+        self._timer = context.window_manager.event_timer_add(1 / 30, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        runtime.state(context.scene).running = True
+        return {"RUNNING_MODAL"}
+
+    def _close(self):
+        if self._source is not None:
+            try:
+                self._source.close()
+            except Exception:
+                log.exception("closing the device")
+            self._source = None
+
+    def _finish(self, context):
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        if self._progress is not None:
+            self._progress.end()
+        self._close()
+        runtime.state(context.scene).running = False
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._finish(context)
+            return _fail(self, context, "Live capture cancelled")
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            frame = self._source.read()
+            if frame is None:
+                return {"RUNNING_MODAL"}
+            update = self._session.step(self._source.now(), frame=frame)
+        except HumanModelError as err:
+            self._finish(context)
+            return _fail(self, context, str(err))
+        except Exception as err:
+            self._finish(context)
+            return _unexpected(self, context, "capturing", err)
+        self._progress.update(update.progress, update.message)
+        if update.captured is not None:
+            self._finish(context)
+            _set_capture(context, update.captured, [], f"live: {self._session.device}")
+            return {"FINISHED"}
+        return {"RUNNING_MODAL"}
+
+
+# --------------------------------------------------------------------------------------------------
+# build
+
+
+def _store_result(context, scene_template, result) -> list:
+    """Keep a finished result and make its stage previews (the only data written by a build)."""
+    st = runtime.state(context.scene)
+    st.result, st.scene_template = result, scene_template
+    st.result_template_key, st.result_body = scene_template.key, scene_template.body.name
+    made = []
+    for key, img in previews.stage_images(result, st.capture).items():
+        made.append(image_io.image_from_array(previews.PREVIEW_NAMES[key], img).name)
+    st.previews = made
+    st.metrics = None
+    total = sum(result.timings.values())
+    context.scene.humanmodel.status = f"Built in {total:.1f} s: Apply to Template to see it"
+    return made
+
+
+class HUMANMODEL_OT_build(bpy.types.Operator):
+    """Run the whole pipeline on the current capture for the picked template (Esc cancels).
+Nothing in the scene changes until the result is complete; Apply to Template writes it"""
+
+    bl_idname = "humanmodel.build"
+    bl_label = "Build HumanModel"
+    bl_options = {"REGISTER"}
+
+    _timer = None
+    _gen = None
+    _progress = None
+    _template = None
+
+    @classmethod
+    def poll(cls, context):
+        return _pipeline_poll(cls)
+
+    def _start(self, context):
+        """Check the input and make the stage generator; returns an error message or ''."""
+        why = why_not_build(context)
+        if why:
+            return why
+        from ..core.pipeline import run_steps
+
+        st = runtime.state(context.scene)
+        self._template = user_template.read_scene_template(context)  # raises HumanModelError
+        params = context.scene.humanmodel.params.to_params()
+        cache = preferences.cache_dir()
+        template = self._template
+        self._gen = run_steps(st.capture, lambda: user_template.prepare(template, cache, params), params=params)
+        self._warnings = list(template.user.warnings)
+        return ""
+
+    def _step(self):
+        """One stage; returns (progress or None, result or None)."""
+        try:
+            return next(self._gen), None
+        except StopIteration as stop:
+            if stop.value is None:
+                raise HumanModelError("the pipeline stopped without a result")
+            return None, stop.value
+
+    def _complete(self, context, result) -> set:
+        _store_result(context, self._template, result)
+        for w in [*self._warnings, *result.warnings]:
+            self.report({"WARNING"}, w)
+        runtime.state(context.scene).last_message = context.scene.humanmodel.status
+        return {"FINISHED"}
+
+    def execute(self, context):
+        """Synchronous: background mode and scripts."""
+        try:
+            why = self._start(context)
+            if why:
+                return _fail(self, context, why)
+            progress = ProgressReporter(context)
+            try:
+                while True:
+                    p, result = self._step()
+                    if result is not None:
+                        break
+                    progress.update(p.fraction, f"{p.stage} done in {p.seconds:.2f} s; {p.message}")
+            finally:
+                progress.end()
+        except HumanModelError as err:
+            return _fail(self, context, str(err))
+        except Exception as err:
+            return _unexpected(self, context, "building the model", err)
+        return self._complete(context, result)
+
+    def invoke(self, context, event):
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            why = self._start(context)
+        except HumanModelError as err:
+            return _fail(self, context, str(err))
+        except Exception as err:
+            return _unexpected(self, context, "starting the build", err)
+        if why:
+            return _fail(self, context, why)
+        from ..core.pipeline import STAGES
+
+        self._progress = ProgressReporter(context)
+        self._progress.update(0.0, STAGES[0][1])
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.05, window=context.window)
+        wm.modal_handler_add(self)
+        runtime.state(context.scene).running = True
+        return {"RUNNING_MODAL"}
+
+    def _finish(self, context):
+        """The one exit path of the modal run: timer, progress bar, status text, generator."""
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        if self._progress is not None:
+            self._progress.end()
+            self._progress = None
+        if self._gen is not None:
+            self._gen.close()
+            self._gen = None
+        runtime.state(context.scene).running = False
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._finish(context)
+            return _fail(self, context, "Build cancelled; nothing was changed")
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        try:
+            p, result = self._step()
+        except HumanModelError as err:
+            self._finish(context)
+            return _fail(self, context, str(err))
+        except Exception as err:
+            self._finish(context)
+            return _unexpected(self, context, "building the model", err)
+        if result is not None:
+            self._finish(context)
+            return self._complete(context, result)
+        self._progress.update(p.fraction, p.message)
+        return {"RUNNING_MODAL"}
+
+
+class HUMANMODEL_OT_show_preview(bpy.types.Operator):
+    """Show a stage preview image in an Image Editor"""
+
+    bl_idname = "humanmodel.show_preview"
+    bl_label = "Show Stage Preview"
+    bl_options = {"REGISTER"}
+
+    image: bpy.props.StringProperty(name="Image")
+
+    def execute(self, context):
+        img = bpy.data.images.get(self.image)
+        if img is None:
+            return _fail(self, context, f"No image {self.image!r}: build first")
+        screen = context.screen
+        areas = [a for a in screen.areas if a.type == "IMAGE_EDITOR"] if screen is not None else []
+        if not areas:
+            self.report({"INFO"}, f"{img.name} is in the image list; open an Image Editor to see it")
+            return {"FINISHED"}
+        areas[0].spaces.active.image = img
+        return {"FINISHED"}
+
+
+# --------------------------------------------------------------------------------------------------
+# apply and reset
+
+
+class HUMANMODEL_OT_apply(bpy.types.Operator):
+    """Write the built shape, refit rig and texture into the template in place (one undo step).
+Weights, UVs, materials, modifiers and custom properties are kept; a shape key keeps the original shape"""
+
+    bl_idname = "humanmodel.apply"
+    bl_label = "Apply to Template"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return _pipeline_poll(cls)
+
+    def execute(self, context):
+        why = why_not_apply(context)
+        if why:
+            return _fail(self, context, why)
+        st = runtime.state(context.scene)
+        try:
+            scene_template = user_template.read_scene_template(context)
+            if scene_template.key != st.result_template_key:
+                return _fail(self, context, "The template changed since the build (mesh or bones differ): "
+                                            "build again")
+            warnings = model_io.apply_result(scene_template.body, scene_template.rig, scene_template, st.result,
+                                             st.capture)
+        except HumanModelError as err:
+            return _fail(self, context, str(err))
+        except Exception as err:
+            return _unexpected(self, context, "applying the result", err)
+        for w in warnings:
+            self.report({"WARNING"}, w)
+        context.scene.humanmodel.status = f"Applied to {scene_template.body.name}"
+        st.last_message = context.scene.humanmodel.status
+        return {"FINISHED"}
+
+
+class HUMANMODEL_OT_reset(bpy.types.Operator):
+    """Restore the template exactly as it was before Apply to Template"""
+
+    bl_idname = "humanmodel.reset"
+    bl_label = "Reset to Template"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        why = why_not_reset(context)
+        if why:
+            return _fail(self, context, why)
+        body = user_template.pick_body(context)
+        try:
+            model_io.reset_model(body, user_template.armature_of(body))
+        except HumanModelError as err:
+            return _fail(self, context, str(err))
+        except Exception as err:
+            return _unexpected(self, context, "resetting the template", err)
+        context.scene.humanmodel.status = f"{body.name} reset to the template"
+        return {"FINISHED"}
+
+
+class HUMANMODEL_OT_reset_params(bpy.types.Operator):
+    """Set every pipeline parameter back to the dissertation's default"""
+
+    bl_idname = "humanmodel.reset_params"
+    bl_label = "Reset Parameters"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        params = context.scene.humanmodel.params
+        for name in properties.PARAM_FIELDS:
+            params.property_unset(name)
+        return {"FINISHED"}
+
+
+CLASSES = (HUMANMODEL_OT_add_template, HUMANMODEL_OT_load_sample, HUMANMODEL_OT_import_capture,
+           HUMANMODEL_OT_capture_live, HUMANMODEL_OT_build, HUMANMODEL_OT_show_preview, HUMANMODEL_OT_apply,
+           HUMANMODEL_OT_reset, HUMANMODEL_OT_reset_params)

@@ -1,0 +1,60 @@
+"""Numpy images <-> Blender images: the ONE place that flips rows.
+
+Core images have row 0 at the top (OpenCV); Blender's pixel buffer starts at
+the bottom-left. Everything that moves pixels into or out of Blender goes
+through here.
+"""
+from __future__ import annotations
+
+import bpy
+import numpy as np
+
+
+def to_rgba_float(image: np.ndarray) -> np.ndarray:
+    """(H, W), (H, W, 3) or (H, W, 4), uint8/uint16/bool/float in 0..1 -> (H, W, 4) float32, row 0 = top."""
+    a = np.asarray(image)
+    if a.dtype == bool:
+        a = a.astype(np.float32)
+    elif a.dtype == np.uint8:
+        a = a.astype(np.float32) / 255.0
+    elif a.dtype == np.uint16:
+        a = a.astype(np.float32) / 65535.0
+    else:
+        a = a.astype(np.float32)
+    if a.ndim == 2:
+        a = np.repeat(a[:, :, None], 3, axis=2)
+    if a.shape[2] == 3:
+        a = np.concatenate([a, np.ones(a.shape[:2] + (1,), np.float32)], axis=2)
+    return np.clip(a, 0.0, 1.0)
+
+
+def image_from_array(name: str, image: np.ndarray, *, pack: bool = False, non_color: bool = False,
+                     replace: bool = True) -> bpy.types.Image:
+    """A Blender image holding ``image`` (row 0 = top, as in the core).
+
+    An existing image called ``name`` of the same size is overwritten in
+    place (so an open Image Editor keeps showing it); otherwise it is replaced.
+    """
+    rgba = to_rgba_float(image)
+    h, w = rgba.shape[:2]
+    img = bpy.data.images.get(name) if replace else None
+    if img is not None and tuple(img.size) != (w, h):
+        bpy.data.images.remove(img)
+        img = None
+    if img is None:
+        img = bpy.data.images.new(name, width=w, height=h, alpha=True)
+    if non_color:
+        img.colorspace_settings.name = "Non-Color"
+    img.pixels.foreach_set(np.ascontiguousarray(rgba[::-1]).ravel())  # the row flip
+    img.update()
+    if pack:
+        img.pack()
+    return img
+
+
+def array_from_image(img: bpy.types.Image) -> np.ndarray:
+    """(H, W, 4) float32 pixels of a Blender image, row 0 = top."""
+    w, h = img.size
+    px = np.empty(w * h * 4, np.float32)
+    img.pixels.foreach_get(px)
+    return px.reshape(h, w, 4)[::-1].copy()
