@@ -55,20 +55,28 @@ def truth_in_reported_camera(capture, truth) -> np.ndarray:
     return ray * v[:, 2:3]
 
 
-def _wrong_matches(res, capture, truth, template) -> int:
-    """Matched anchors farther than 2 intervals from the true contour point of the same vertex."""
+def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
+    """Matches farther than 2 intervals from the truth's corresponding contour point.
+
+    The corresponding point of an anchor is where the same vertex of the true
+    posed mesh meets the true contour. Only anchors whose true vertex lies on
+    the true silhouette (its projection within 1.5 px of the true contour) have
+    one; the others (a vertex that is no longer on the rim of a body of
+    another shape) are not counted. Returns (wrong, evaluable).
+    """
     rs = res.reshape
     interval = rs.segmentation.interval if rs.segmentation is not None else 3.0
     true_xy = truth.vertices_camera @ _true_color_matrix(truth).T
     true_xy = true_xy[:, :2] / true_xy[:, 2:3]
     tree = cKDTree(truth.contour)
-    anchors = prepared_anchor_sets(res)
-    wrong = 0
-    for vids, target, matched in zip(anchors, rs.target_xy, rs.matched):
-        _, j = tree.query(true_xy[vids])
+    wrong = evaluable = 0
+    for vids, target, matched in zip(prepared_anchor_sets(res), rs.target_xy, rs.matched):
+        gap, j = tree.query(true_xy[vids])
+        on_rim = matched & (gap <= 1.5)
         d = np.linalg.norm(target - truth.contour[j], axis=1)
-        wrong += int(np.sum((d > 2 * interval) & matched))
-    return wrong
+        wrong += int(np.sum(on_rim & (d > 2 * interval)))
+        evaluable += int(on_rim.sum())
+    return wrong, evaluable
 
 
 def prepared_anchor_sets(res):
@@ -104,10 +112,11 @@ def run(ctx) -> Section:
             true_cam = truth_in_reported_camera(capture, truth)
             d, _ = cKDTree(true_cam).query(cam[body])
             t = res.reshape.timings
+            wrong, evaluable = _wrong_matches(res, capture, truth, template)
             rows[mode].append({
                 "participant": i + 1, "diff_px": diff, "mean_3d_mm": 1000 * float(d.mean()),
                 "p95_3d_mm": 1000 * float(np.percentile(d, 95)),
-                "wrong_matches": _wrong_matches(res, capture, truth, template),
+                "wrong_matches": wrong, "evaluable_matches": evaluable,
                 "matches": int(sum(int(m.sum()) for m in res.reshape.matched)),
                 "seconds": float(t["placement"] + t["matching"] + t["targets"] + t["decoding"]),
                 "g": float(res.reshape.decode.g)})
@@ -145,7 +154,7 @@ def run(ctx) -> Section:
                 for i in range(len(people))]
     mm_table.append(["mean"] + [f"{summary[m]['mean_3d_mm']:.1f} / {summary[m]['p95_3d_mm']:.1f}"
                                 for m, _ in MODES])
-    wm_table = [[i + 1] + [f"{rows[m][i]['wrong_matches']} / {rows[m][i]['matches']}"
+    wm_table = [[i + 1] + [f"{rows[m][i]['wrong_matches']} / {rows[m][i]['evaluable_matches']}"
                            if "matches" in rows[m][i] else "failed" for m, _ in MODES]
                 for i in range(len(people))]
     md = ("Model-contour Diff, px (§6.3.2; head, hands, feet excluded):\n\n" + md_table(header, diff_table)
@@ -153,7 +162,7 @@ def run(ctx) -> Section:
             "(end parts excluded):\n\n" + md_table(header, mm_table)
           + f"\nThe placed template alone (no reshaping): mean {np.mean(placed_template):.1f} mm.\n\n"
           + "Matches more than 2 resampling intervals from the truth's corresponding contour point "
-            "(wrong / matched anchors):\n\n" + md_table(header, wm_table)
+            "(wrong / evaluable: matched anchors whose vertex is on the true silhouette too):\n\n" + md_table(header, wm_table)
           + "\nTime for placement + matching + targets + decoding, s (mean): "
           + ", ".join(f"{label} {summary[m]['seconds']:.3f}" for m, label in MODES) + "\n\n"
           + "Goals:\n\n" + "".join(f"- {name}: {value:.3f} — {'met' if ok else 'NOT met'}\n"
