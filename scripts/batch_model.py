@@ -262,11 +262,6 @@ def _run(args) -> int:
 
 
 if __name__ == "__main__":
-    code = main()
-    if "bpy" in sys.modules and getattr(sys.modules["bpy"].app, "background", False) and \
-            not sys.argv[0].endswith("batch_model.py"):
-        # inside `blender --background --python`: --python-exit-code only sees exceptions
-        if code:
-            raise SystemExit(code)
-    else:
-        sys.exit(code)
+    # Under `blender --background --python`, SystemExit ends Blender with this code; under plain Python
+    # (the bpy wheel) it is the process's exit code.
+    sys.exit(main())

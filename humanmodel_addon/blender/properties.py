@@ -84,15 +84,30 @@ class HumanModelParams(bpy.types.PropertyGroup):
 
     def to_params(self) -> PipelineParams:
         """The PipelineParams these settings stand for."""
+        import numpy as np
+
         params = PipelineParams()
         groups: dict = {}
         for prop, (path, field) in PARAM_FIELDS.items():
-            groups.setdefault(path, {})[field] = getattr(self, prop)
+            value = getattr(self, prop)
+            default = _default(path, field)
+            # Blender stores floats as float32: a value that is the default's float32 is the default itself,
+            # so untouched settings pass the dissertation's exact constants to the core.
+            if isinstance(default, float) and np.float32(default) == np.float32(value):
+                value = default
+            groups.setdefault(path, {})[field] = value
         sil = dataclasses.replace(params.silhouette, **groups["silhouette"])
         seg = dataclasses.replace(params.reshape.segmentation, **groups["reshape.segmentation"])
         match = dataclasses.replace(params.reshape.matching, **groups["reshape.matching"])
         reshape = dataclasses.replace(params.reshape, segmentation=seg, matching=match, **groups["reshape"])
         return dataclasses.replace(params, silhouette=sil, reshape=reshape, **groups[""])
+
+
+def _default(path: str, field: str):
+    obj = PipelineParams()
+    for part in filter(None, path.split(".")):
+        obj = getattr(obj, part)
+    return getattr(obj, field)
 
 
 def _is_mesh(self, obj):
