@@ -31,6 +31,7 @@ SECTIONS = [
     "mean_value",
     "reshaping",
     "texture",
+    "rig",
     "skeleton",
 ]
 
