@@ -14,6 +14,7 @@ import numpy as np
 from ..core.errors import HumanModelError
 from ..core.skeleton import JOINT_NAMES
 from ..core.template import SHIPPED_TEMPLATE, Template
+from .mesh_io import read_vertices
 
 ROLE = "humanmodel_role"
 ROLE_BODY = "body"
@@ -127,13 +128,6 @@ def rules_from_object(body: bpy.types.Object) -> tuple[list, np.ndarray, np.ndar
 def find_tagged(objects, role: str) -> list:
     """Objects whose ``humanmodel_role`` is ``role``."""
     return [o for o in objects if o.get(ROLE) == role]
-
-
-def read_vertices(mesh: bpy.types.Mesh) -> np.ndarray:
-    """(V, 3) float64 vertex positions of a mesh (object space)."""
-    co = np.empty(len(mesh.vertices) * 3, np.float32)
-    mesh.vertices.foreach_get("co", co)
-    return co.reshape(-1, 3).astype(np.float64)
 
 
 def append_shipped_template(collection: bpy.types.Collection,

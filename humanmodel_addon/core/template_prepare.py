@@ -30,23 +30,13 @@ import json
 import numpy as np
 
 from .errors import HumanModelError
+from .makehuman import KINECT_JOINT_BONES
 from .skeleton import JOINT_NAMES
 from .template import Template, affine_rule, mesh_hash
 
-#: The shipped (MakeHuman game_engine) rig: joint -> (bone, position along it, 0 = head, 1 = tail).
-#: Mirrors ``makehuman.KINECT_JOINT_BONES``; the core names of the joints' bones.
-GAME_ENGINE_JOINTS = {
-    "HipCenter": ("pelvis", 0.0), "Spine": ("spine_02", 0.0), "ShoulderCenter": ("neck_01", 0.0),
-    "Head": ("head", 0.5),
-    "ShoulderLeft": ("upperarm_l", 0.0), "ElbowLeft": ("lowerarm_l", 0.0), "WristLeft": ("hand_l", 0.0),
-    "HandLeft": ("middle_01_l", 0.0),
-    "ShoulderRight": ("upperarm_r", 0.0), "ElbowRight": ("lowerarm_r", 0.0), "WristRight": ("hand_r", 0.0),
-    "HandRight": ("middle_01_r", 0.0),
-    "HipLeft": ("thigh_l", 0.0), "KneeLeft": ("calf_l", 0.0), "AnkleLeft": ("foot_l", 0.0),
-    "FootLeft": ("ball_l", 0.0),
-    "HipRight": ("thigh_r", 0.0), "KneeRight": ("calf_r", 0.0), "AnkleRight": ("foot_r", 0.0),
-    "FootRight": ("ball_r", 0.0),
-}
+#: The shipped (MakeHuman game_engine) rig: joint -> (bone, position along it, 0 = head, 1 = tail);
+#: the core names of the joints' bones.
+GAME_ENGINE_JOINTS = KINECT_JOINT_BONES
 
 
 def _sided(left: dict, right_of) -> dict:

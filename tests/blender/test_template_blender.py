@@ -4,7 +4,7 @@ import json
 import bpy
 import numpy as np
 
-from humanmodel_addon.blender import template_io
+from humanmodel_addon.blender import mesh_io, template_io
 from humanmodel_addon.core.skeleton import JOINT_NAMES
 from humanmodel_addon.core.template import evaluate_rules
 
@@ -38,7 +38,7 @@ def test_every_vertex_weights_sum_to_one(template_objects):
 
 def test_template_units_and_orientation(template_objects):
     body, _ = template_objects
-    co = template_io.read_vertices(body.data)
+    co = mesh_io.read_vertices(body.data)
     assert abs(co[:, 2].min()) < 1e-6 and 1.5 < co[:, 2].max() < 1.9
 
 
@@ -47,7 +47,7 @@ def _evaluated(body):
     deps.update()
     ev = body.evaluated_get(deps)
     mesh = ev.to_mesh()
-    co = template_io.read_vertices(mesh)
+    co = mesh_io.read_vertices(mesh)
     ev.to_mesh_clear()
     return co
 
@@ -70,7 +70,7 @@ def test_rotating_a_bone_moves_its_group_only(template_objects):
 def test_rig_recomputed_from_rules_matches_built_rig(template_objects):
     body, rig = template_objects
     bones, offsets, indices, weights = template_io.rules_from_object(body)
-    ends = evaluate_rules(offsets, indices, weights, template_io.read_vertices(body.data))
+    ends = evaluate_rules(offsets, indices, weights, mesh_io.read_vertices(body.data))
     for b, name in enumerate(bones):
         bone = rig.data.bones[name]
         assert np.abs(ends[2 * b] - np.array(bone.head_local)).max() <= 1e-5, name
