@@ -46,9 +46,14 @@ def rig_joints_camera(template, result, capture, *, posed: bool) -> np.ndarray:
 
 
 def truth_joints_camera(truth, capture) -> np.ndarray:
-    """(20, 3) true joints in the (reported) color camera frame, metres."""
-    cal = capture.calibration
-    return np.asarray(truth.joints) @ np.asarray(cal.rotation).T + np.asarray(cal.translation)
+    """(20, 3) true joints in the reported color camera frame, as the pipeline sees them, metres.
+
+    See ``core.simulator.as_reported_camera``: the deliberate misregistration
+    of the simulated capture is taken out, so the error is the rig's.
+    """
+    from ..core.simulator import true_joints_as_reported
+
+    return true_joints_as_reported(truth, capture)
 
 
 def model_mask(template, result, capture) -> np.ndarray:

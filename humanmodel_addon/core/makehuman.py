@@ -144,8 +144,8 @@ KINECT_JOINT_BONES = {
     "FootRight": ("ball_r", 0.0),
 }
 
-#: Candidates per re-expressed bone rule (nearest body vertices), doubled while
-#: some weight exceeds MAX_RULE_WEIGHT in magnitude.
+#: Candidates per re-expressed bone rule (nearest body vertices), doubled until
+#: the joint is a convex combination of them with no weight above MAX_RULE_WEIGHT.
 RULE_CANDIDATES = 24
 MAX_RULE_WEIGHT = 0.5
 
@@ -175,7 +175,7 @@ def template_from_makehuman(mpfb_dir: str | pathlib.Path, *, rig_name: str = "ga
     from scipy.spatial import cKDTree
 
     from .skeleton import JOINT_NAMES
-    from .template import Template, affine_rule
+    from .template import Template
 
     mpfb_dir = pathlib.Path(mpfb_dir)
     obj = read_obj(mpfb_dir / "3dobjs" / "base.obj")
@@ -218,13 +218,7 @@ def template_from_makehuman(mpfb_dir: str | pathlib.Path, *, rig_name: str = "ga
             else:
                 # Grow the neighbourhood until the joint sits well inside it (no
                 # large extrapolating weights), so the rule follows the body's shape.
-                k = RULE_CANDIDATES
-                while True:
-                    _, near = tree.query(point, k=k)
-                    idx, w = affine_rule(point, vertices[near], near)
-                    if np.abs(w).max() <= MAX_RULE_WEIGHT or k >= 8 * RULE_CANDIDATES:
-                        break
-                    k *= 2
+                idx, w = _surface_rule(point, vertices, tree)
             ends[2 * b + e] = point
             rule_idx.append(idx)
             rule_w.append(w)
@@ -271,6 +265,33 @@ def template_from_makehuman(mpfb_dir: str | pathlib.Path, *, rig_name: str = "ga
         rule_offsets=np.asarray(offsets, np.int64), rule_indices=np.concatenate(rule_idx).astype(np.int32),
         rule_weights=np.concatenate(rule_w), weight_vertex=wv[order], weight_bone=wb[order],
         weight_value=ww[order], kinect_bones=kinect_bones, kinect_t=kinect_t, metadata=metadata)
+
+
+def _surface_rule(point: np.ndarray, vertices: np.ndarray, tree) -> tuple:
+    """A bone end as a weighted mean of nearby body vertices.
+
+    Convex when possible (the joint inside a ring of surface vertices, growing
+    the neighbourhood from RULE_CANDIDATES up to 32 times that); for an end
+    outside the body (a fingertip, the skull's top, the root between the
+    feet) the affine rule over the smallest neighbourhood whose weights stay
+    within MAX_RULE_WEIGHT.
+    """
+    from .template import affine_rule, rule_is_convex
+
+    k = RULE_CANDIDATES
+    while k <= 32 * RULE_CANDIDATES:
+        _, near = tree.query(point, k=k)
+        idx, w = affine_rule(point, vertices[near], near)
+        if rule_is_convex(w) and w.max() <= MAX_RULE_WEIGHT:
+            return idx, w
+        k *= 2
+    k = RULE_CANDIDATES
+    while True:
+        _, near = tree.query(point, k=k)
+        idx, w = affine_rule(point, vertices[near], near, convex=False)
+        if np.abs(w).max() <= MAX_RULE_WEIGHT or k >= 8 * RULE_CANDIDATES:
+            return idx, w
+        k *= 2
 
 
 def _rule_source_vertices(spec: dict, obj: ObjMesh) -> np.ndarray:

@@ -150,15 +150,29 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
 
     t0 = time.perf_counter()
     silhouette = None
+    shift_line = None
     if contour is None:
         capture.require("body_index", "calibration", stage="silhouette")
         silhouette = extract_silhouette(capture, params=params.silhouette, seed=params.seed)
         contour = silhouette.contour
+        shift_line = silhouette.shift_line
+    elif capture.body_index is not None and capture.calibration is not None:
+        # a given contour: still measure the depth→color shift so the skeleton meets the image
+        from .rough_mask import rough_mask
+
+        sp = params.silhouette
+        try:
+            shift_line = rough_mask(capture, r=sp.shift_r, estimate_shift=sp.estimate_shift,
+                                    max_shift=sp.max_shift, shift_step=sp.shift_step,
+                                    second_person_fraction=sp.second_person_fraction,
+                                    max_hole_fraction=sp.max_hole_fraction).shift_line
+        except HumanModelError as err:
+            warnings.append(f"the depth-to-color shift could not be measured ({err}); the skeleton is used as is")
     yield step(1, t0)
 
     t0 = time.perf_counter()
     result = reshape(prepared.template, prepared.anchors, prepared.encoding, capture, contour,
-                     params=params.reshape)
+                     params=params.reshape, shift_line=shift_line)
     if result.segmentation is not None:
         warnings.extend(result.segmentation.warnings)
     yield step(2, t0)

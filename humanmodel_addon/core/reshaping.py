@@ -141,6 +141,8 @@ class ReshapeResult:
     decode : mean_value.DecodeResult
     timings : dict of str to float
         Seconds per stage.
+    joints_cam : (20, 3) float64
+        The skeleton as used: color camera frame, misregistration removed.
     """
 
     vertices: np.ndarray
@@ -153,6 +155,7 @@ class ReshapeResult:
     anchor_targets: np.ndarray
     decode: mean_value.DecodeResult
     timings: dict
+    joints_cam: Optional[np.ndarray] = None
 
 
 def encoding_anchor_indices(anchors: Anchors) -> np.ndarray:
@@ -185,12 +188,26 @@ def template_encoding(template: Template, anchors: Anchors, *, cache_dir: str | 
     return enc
 
 
-def color_frame_joints(capture: Capture) -> np.ndarray:
-    """(20, 3) joints in the color camera frame; untracked joints are NaN."""
+def color_frame_joints(capture: Capture, shift_line: tuple | None = None) -> np.ndarray:
+    """(20, 3) joints in the color camera frame; untracked joints are NaN.
+
+    Parameters
+    ----------
+    shift_line : (a, b), optional
+        The depth→color misregistration the silhouette stage measured (eq. 5.1:
+        a depth pixel mapped to color column ``x`` lands ``a + b * x`` pixels
+        too far right). The skeleton comes from the depth camera like the body
+        mask, so it carries the same error; each joint is moved left by that
+        many pixels at its own depth, so skeleton and image agree.
+    """
     capture.require("joints", "calibration", stage="reshaping")
     cal = capture.calibration
     p = capture.joints.positions @ np.asarray(cal.rotation).T + np.asarray(cal.translation)
     p = p.copy()
+    if shift_line is not None and any(shift_line):
+        k = cal.color
+        x = k.fx * p[:, 0] / p[:, 2] + k.cx
+        p[:, 0] -= (shift_line[0] + shift_line[1] * x) * p[:, 2] / k.fx
     p[capture.joints.states == NOT_TRACKED] = np.nan
     return p
 
@@ -274,12 +291,15 @@ def _head_similarity(template: Template, posed: np.ndarray, joints_cam: np.ndarr
     rot = _align(head_t - neck_t, head_p - neck_p)
     scale = 1.0
     if params.head_scale_from_face and capture.face is not None:
-        scale = float(np.clip(capture.face.scale, 0.8, 1.25))
+        # the face tracker's scale is the head's size over the template's; the
+        # placement has already scaled the whole template by placement.scale
+        scale = float(np.clip(capture.face.scale / placement.scale, 0.8, 1.25))
     return scale, rot, neck_p - scale * rot @ neck_t
 
 
 def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding, capture: Capture,
-            contour: np.ndarray, *, params: ReshapeParams = ReshapeParams()) -> ReshapeResult:
+            contour: np.ndarray, *, params: ReshapeParams = ReshapeParams(),
+            shift_line: tuple | None = None) -> ReshapeResult:
     """Reshape the template to the participant of ``capture`` whose outline is ``contour``.
 
     Parameters
@@ -288,6 +308,8 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         The participant's closed outline in color pixels, from the head toward
         the image's right first (the silhouette stage's contour, or the
         simulator's true contour for the "truth contour" comparison).
+    shift_line : (a, b), optional
+        The silhouette stage's depth→color shift (see :func:`color_frame_joints`).
 
     Raises
     ------
@@ -300,7 +322,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     idx = encoding_anchor_indices(anchors)
     if not np.array_equal(idx, encoding.anchor_indices):
         raise HumanModelError("the encoding was made for other anchors; re-encode the template")
-    joints_cam = color_frame_joints(capture)
+    joints_cam = color_frame_joints(capture, shift_line)
     placement = place_template(template, joints_cam)
     transforms = None
     posed = template.vertices
@@ -319,11 +341,10 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     else:
         unit = None  # the resampling interval, known once the contour is resampled
     seg = None
-    from .camera import depth_points_to_color
-
-    pj, pz = depth_points_to_color(capture.joints.positions, capture.calibration)
+    pj = _project(np.nan_to_num(joints_cam, nan=1.0), capture)
+    pj[~np.all(np.isfinite(joints_cam), axis=1)] = np.nan
     joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
-    depth = float(np.mean(pz[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")]]))
+    depth = float(np.mean(joints_cam[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")], 2]))
     scale = pixel_scale(depth, float(capture.calibration.color.fx), params=params.segmentation)
     if params.mode == "segmented":
         seg = segment_contour(contour, joints_xy, scale=scale, params=params.segmentation)
@@ -385,7 +406,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     timings["decoding"] = time.perf_counter() - t0
     return ReshapeResult(vertices=result.vertices, placement=placement, posed_rest=posed, segmentation=seg,
                          anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
-                         anchor_targets=targets, decode=result, timings=timings)
+                         anchor_targets=targets, decode=result, timings=timings, joints_cam=joints_cam)
 
 
 def _posed_joints(template: Template, transforms: Optional[np.ndarray]) -> np.ndarray:
@@ -406,7 +427,7 @@ def model_camera_vertices(result: ReshapeResult, template: Template, capture: Ca
         from .template import evaluate_bone_rules, skin
 
         heads, _ = evaluate_bone_rules(template, v)
-        transforms = pose_transforms(template, repose_rotations(template, color_frame_joints(capture),
-                                                                result.placement), heads=heads)
+        joints = result.joints_cam if result.joints_cam is not None else color_frame_joints(capture)
+        transforms = pose_transforms(template, repose_rotations(template, joints, result.placement), heads=heads)
         v = skin(template, transforms, vertices=v)
     return result.placement.apply(v)

@@ -114,6 +114,9 @@ class Silhouette:
         Depth per color pixel, metres, NaN where none.
     shift_left, shift_right : float
         Applied leftward shift at the person's left-most / right-most column, pixels.
+    shift_line : (float, float)
+        ``(a, b)``: the leftward shift at column ``x`` is ``a + b * x`` pixels
+        (eq. 5.1's line); the reshaping applies it to the projected skeleton too.
     trimap : (H, W) uint8
         0 background, 128 unknown, 255 foreground.
     alpha : (H, W) float32
@@ -140,6 +143,7 @@ class Silhouette:
     registered_depth: np.ndarray
     shift_left: float
     shift_right: float
+    shift_line: tuple
     trimap: np.ndarray
     alpha: np.ndarray
     smoothed_alpha: np.ndarray
@@ -255,6 +259,7 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     t4 = time.perf_counter()
     timings.update(rough_mask=t1 - t0, trimap=t2 - t1, matting=t3 - t2, postprocess=t4 - t3)
     return Silhouette(rough_mask=rough.mask, mapped_mask=rough.mapped, registered_depth=rough.depth,
-                      shift_left=rough.shift_left, shift_right=rough.shift_right, trimap=trimap,
+                      shift_left=rough.shift_left, shift_right=rough.shift_right, shift_line=rough.shift_line,
+                      trimap=trimap,
                       alpha=matte.alpha, smoothed_alpha=smoothed, mask=mask, contour=pts, normals=normals,
                       head_xy=head_xy, matting_cost=matte.cost, timings=timings)

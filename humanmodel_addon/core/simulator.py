@@ -70,7 +70,7 @@ from typing import Callable, Optional
 import cv2
 import numpy as np
 
-from .capture import TRACKED, Calibration, Capture, Face, Joints, load_capture, save_capture
+from .capture import TRACKED, Calibration, Capture, Face, Intrinsics, Joints, load_capture, save_capture
 from .errors import HumanModelError
 from .mesh import vertex_normals
 from .raster import quads_to_triangles, rasterize
@@ -772,3 +772,43 @@ def measure_misregistration(capture: Capture, truth: Truth) -> dict:
     ok = has & np.isfinite(lo) & np.isfinite(hi)
     return {"left_px": float(np.median(lo[ok] - t_lo[ok])), "right_px": float(np.median(hi[ok] - t_hi[ok])),
             "rows": int(ok.sum())}
+
+
+def rendering_calibration(truth: Truth) -> Calibration:
+    """The calibration the simulator really rendered with (the capture reports a slightly wrong one)."""
+    d = truth.participant["calibration_true"]
+
+    def k(i):
+        return Intrinsics(fx=i["fx"], fy=i["fy"], cx=i["cx"], cy=i["cy"], width=i["width"], height=i["height"],
+                          distortion=tuple(i["distortion"]))
+
+    return Calibration(color=k(d["color"]), depth=k(d["depth"]), rotation=np.asarray(d["rotation"], np.float64),
+                       translation=np.asarray(d["translation"], np.float64))
+
+
+def as_reported_camera(points_color: np.ndarray, truth: Truth, capture: Capture) -> np.ndarray:
+    """True color-camera points as the pipeline sees them: same pixel and depth under the reported camera.
+
+    The pipeline reads the image with the capture's (reported) color
+    intrinsics; the simulator rendered it with the true ones (the
+    misregistration of Fig. 5.4). A model that fits the image therefore sits,
+    in 3D, where the reported camera puts those pixels. Comparing a model
+    with the truth in 3D maps each true point to that place, so the error
+    measures shape and rig, not the deliberate calibration error.
+
+    Parameters
+    ----------
+    points_color : (N, 3) float64
+        Points in the TRUE color camera frame (e.g. ``truth.vertices_camera``).
+    """
+    p = np.asarray(points_color, np.float64)
+    uv = p @ rendering_calibration(truth).color.matrix().T
+    ray = (uv / uv[:, 2:3]) @ np.linalg.inv(capture.calibration.color.matrix()).T
+    return ray * p[:, 2:3]
+
+
+def true_joints_as_reported(truth: Truth, capture: Capture) -> np.ndarray:
+    """(20, 3) true joints in the reported color camera frame (see :func:`as_reported_camera`)."""
+    cal = rendering_calibration(truth)
+    color = np.asarray(truth.joints) @ cal.rotation.T + cal.translation
+    return as_reported_camera(color, truth, capture)

@@ -174,13 +174,17 @@ def evaluate_rules(offsets: np.ndarray, indices: np.ndarray, weights: np.ndarray
     return out
 
 
-def affine_rule(point: np.ndarray, candidates: np.ndarray, candidate_indices: np.ndarray) -> tuple:
+def affine_rule(point: np.ndarray, candidates: np.ndarray, candidate_indices: np.ndarray, *,
+                convex: bool = True) -> tuple:
     """Weights over ``candidates`` whose weighted mean is exactly ``point``.
 
-    Solves ``min ||w - 1/k||^2`` subject to ``sum w = 1`` and
-    ``sum w_i c_i = point``: the closest-to-uniform affine combination, so a
-    joint inside a ring of surface vertices gets near-uniform weights and
-    follows the ring when the body changes shape.
+    The closest-to-uniform combination: ``min ||w - 1/k||^2`` subject to
+    ``sum w = 1`` and ``sum w_i c_i = point``, and, with ``convex``, ``w >= 0``.
+    Non-negative weights keep a joint a true average of its ring of surface
+    vertices, so an error in those vertices moves the joint by no more than
+    their own error (negative weights would amplify it). When the point lies
+    outside the candidates' convex hull no convex combination exists and the
+    affine one is returned; :func:`rule_is_convex` tells which happened.
 
     Returns
     -------
@@ -194,7 +198,21 @@ def affine_rule(point: np.ndarray, candidates: np.ndarray, candidate_indices: np
     # w = w0 + a^T y with a a^T y = b - a w0 (minimum-norm correction).
     y = np.linalg.lstsq(a @ a.T, b - a @ w0, rcond=None)[0]
     w = w0 + a.T @ y
+    if convex and w.min() < 0:
+        from scipy.optimize import nnls
+
+        # The equality constraints as a heavily weighted least-squares block: nnls keeps w >= 0.
+        lam = 1e6
+        x, _ = nnls(np.vstack([lam * a, np.eye(k)]), np.concatenate([lam * b, w0]), maxiter=50 * k)
+        if np.abs(a @ x - b).max() < 1e-9:
+            w = x / x.sum()
+            w = w + a.T @ np.linalg.lstsq(a @ a.T, b - a @ w, rcond=None)[0]  # exact again, ~1e-12 change
     return candidate_indices.astype(np.int32), w
+
+
+def rule_is_convex(weights: np.ndarray) -> bool:
+    """Whether a rule's weights are a convex combination (all >= 0 up to rounding)."""
+    return bool(np.min(weights) >= -1e-9)
 
 
 def skin(template: Template, bone_transforms: np.ndarray, vertices: np.ndarray | None = None) -> np.ndarray:

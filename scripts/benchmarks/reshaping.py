@@ -15,6 +15,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from benchmarks.common import Section, md_table
+from humanmodel_addon.core.simulator import as_reported_camera, rendering_calibration
 from benchmarks.population import participants
 from benchmarks.runs import prepared, results
 
@@ -34,27 +35,6 @@ def _end_part_filter(capture):
     return lambda pts: end_part_masks(pts, joints_xy, scale, SegmentationParams()).any(axis=0)
 
 
-def _true_color_matrix(truth) -> np.ndarray:
-    c = truth.participant["calibration_true"]["color"]
-    return np.array([[c["fx"], 0, c["cx"]], [0, c["fy"], c["cy"]], [0, 0, 1.0]])
-
-
-def truth_in_reported_camera(capture, truth) -> np.ndarray:
-    """The true posed mesh as the pipeline sees it: the same pixel and depth under the reported camera.
-
-    The simulator renders with a true color camera that differs from the one
-    the capture reports (the misregistration of Fig. 5.4); the pipeline reads
-    the image with the reported one. Comparing in 3D therefore maps each true
-    vertex to the point the reported camera would see at the same pixel and
-    depth, so the 3D error measures shape, not the calibration error.
-    """
-    v = truth.vertices_camera
-    uv = v @ _true_color_matrix(truth).T
-    uv = uv / uv[:, 2:3]
-    ray = uv @ np.linalg.inv(capture.calibration.color.matrix()).T
-    return ray * v[:, 2:3]
-
-
 def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
     """Matches farther than 2 intervals from the truth's corresponding contour point.
 
@@ -66,7 +46,7 @@ def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
     """
     rs = res.reshape
     interval = rs.segmentation.interval if rs.segmentation is not None else 3.0
-    true_xy = truth.vertices_camera @ _true_color_matrix(truth).T
+    true_xy = truth.vertices_camera @ rendering_calibration(truth).color.matrix().T
     true_xy = true_xy[:, :2] / true_xy[:, 2:3]
     tree = cKDTree(truth.contour)
     wrong = evaluable = 0
@@ -109,7 +89,7 @@ def run(ctx) -> Section:
             cam = model_camera_vertices(res.reshape, template, capture, repose=(mode == "ours_repose"))
             cov = model_coverage(cam, tris, capture.calibration.color)
             diff = model_contour_diff(cov, truth.contour, exclude=_end_part_filter(capture))["diff"]
-            true_cam = truth_in_reported_camera(capture, truth)
+            true_cam = as_reported_camera(truth.vertices_camera, truth, capture)
             d, _ = cKDTree(true_cam).query(cam[body])
             t = res.reshape.timings
             wrong, evaluable = _wrong_matches(res, capture, truth, template)

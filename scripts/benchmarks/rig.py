@@ -9,8 +9,9 @@ true joints (depth camera frame, brought to the color frame with the capture's
 calibration). Two readings:
 
 * ``rest``: the refit rig in its rest pose (the initial pose), placed;
-* ``posed``: its limbs additionally turned to the capture's (noisy) Kinect
-  skeleton about the refit bone heads, as an animator's retarget would.
+(Without the ``repose`` option the reshaping already fits the participant's
+limb angles into the rest shape, so turning the refit rig to the skeleton
+again would count those angles twice; only the rest reading is measured.)
 
 The error is also split into the image plane (x, y) and depth (z) to show
 where it comes from. Goal: 3 cm (issue 10).
@@ -35,7 +36,7 @@ def run(ctx) -> Section:
     people = participants(ctx)
     prepared = prepare_template(cache_dir=ctx.repo_root / ".cache" / "encodings")
     template = prepared.template
-    rows, per_joint = [], {"rest": [], "posed": []}
+    rows, per_joint = [], {"rest": []}
     t_total = 0.0
     failures = []
     for i, (capture, truth) in enumerate(people):
@@ -48,7 +49,7 @@ def run(ctx) -> Section:
         t_total += time.perf_counter() - t0
         true_j = metrics.truth_joints_camera(truth, capture)
         row = [i]
-        for label, posed in (("rest", False), ("posed", True)):
+        for label, posed in (("rest", False),):
             d = metrics.rig_joints_camera(template, result, capture, posed=posed) - true_j
             err = np.linalg.norm(d, axis=1)
             per_joint[label].append(err)
@@ -62,7 +63,7 @@ def run(ctx) -> Section:
           f"{len(rows)} participants; goal: bone heads within {GOAL_M * 100:.0f} cm.\n\n"]
     if rows:
         arr = np.array(rows, dtype=float)
-        for k, label in enumerate(("rest", "posed")):
+        for k, label in enumerate(("rest",)):
             base = 1 + 4 * k
             out[f"{label}_mean_m"] = float(arr[:, base].mean())
             out[f"{label}_xy_mean_m"] = float(arr[:, base + 1].mean())
@@ -70,16 +71,14 @@ def run(ctx) -> Section:
             out[f"{label}_within_goal_fraction"] = float(arr[:, base + 3].mean())
             pj = np.array(per_joint[label])
             out[f"{label}_per_joint_mean_m"] = {n: float(v) for n, v in zip(JOINT_NAMES, pj.mean(axis=0))}
-        md.append(md_table(["participant", "rest mean (m)", "rest xy (m)", "rest z (m)", "rest ≤3cm",
-                            "posed mean (m)", "posed xy (m)", "posed z (m)", "posed ≤3cm"],
+        md.append(md_table(["participant", "rest mean (m)", "rest xy (m)", "rest z (m)", "rest ≤3cm"],
                            [[int(r[0]), *r[1:]] for r in rows]))
         md.append("\n" + md_table(["reading", "mean (m)", "goal (m)", "meets goal"],
                                   [[label, out[f"{label}_mean_m"], GOAL_M,
                                     "yes" if out[f"{label}_mean_m"] <= GOAL_M else "no"]
-                                   for label in ("rest", "posed")]))
-        md.append("\n" + md_table(["joint", "rest mean (m)", "posed mean (m)"],
-                                  [[n, out["rest_per_joint_mean_m"][n], out["posed_per_joint_mean_m"][n]]
-                                   for n in JOINT_NAMES]))
+                                   for label in ("rest",)]))
+        md.append("\n" + md_table(["joint", "rest mean (m)"],
+                                  [[n, out["rest_per_joint_mean_m"][n]] for n in JOINT_NAMES]))
     for f in failures:
         md.append(f"\n- failed: {f}")
     return Section(name="rig", rows=out, markdown="".join(md))
