@@ -1,18 +1,17 @@
-"""Measures of one result against a simulated capture's ground truth (pure: numpy, cv2, core).
+"""Measures of one result against a simulated capture's ground truth (pure: numpy and the core).
 
-Used by the panel's Result section and the batch report. Frames: the truth
-joints are in the depth camera frame; they are brought to the color camera
-frame with the capture's calibration, the frame the placement was fitted in.
+Used by the panel's Result section and the batch report; the same measures as
+``make bench`` (core/evaluation.py). The true joints are compared as the
+pipeline sees them (``core.simulator.true_joints_as_reported``).
 """
 from __future__ import annotations
 
 import pathlib
 
-import cv2
 import numpy as np
 
-from ..core.evaluation import contour_diff, contour_diff_masks
-from ..core.raster import quads_to_triangles, rasterize
+from ..core.evaluation import contour_diff
+from ..core.raster import quads_to_triangles
 from ..core.reshaping import color_frame_joints, repose_rotations
 from ..core.skeleton import JOINT_NAMES
 from ..core.template import pose_transforms
@@ -56,37 +55,33 @@ def truth_joints_camera(truth, capture) -> np.ndarray:
     return true_joints_as_reported(truth, capture)
 
 
-def model_mask(template, result, capture) -> np.ndarray:
-    """(H, W) bool silhouette of the placed model in the color image."""
-    cam = result.reshape.placement.apply(result.vertices)
-    k = capture.calibration.color
-    xy, _ = cv2.projectPoints(cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k.matrix(),
-                              np.asarray(k.distortion, np.float64))
-    tri = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
-    r = rasterize(xy.reshape(-1, 2), cam[:, 2], tri, width=k.width, height=k.height)
-    return r.triangle >= 0
-
-
 def measure(template, result, capture, truth) -> dict:
-    """Metrics of a result: contour Diff (px) of the silhouette and of the model, joint errors (m)."""
+    """Metrics of a result against the simulator's truth, as ``make bench`` measures them.
+
+    ``silhouette_contour_diff_px`` (§6.3.1), ``model_contour_diff_px`` (§6.3.2:
+    the model rendered in the capture camera, head, hands and feet left out)
+    and the refit rig's joints against the true joints (metres).
+    """
+    from ..core.evaluation import end_part_filter, model_contour_diff, model_coverage
+    from ..core.reshaping import model_camera_vertices
+
     out: dict = {}
     if truth is None:
         return out
     if result.silhouette is not None:
         out["silhouette_contour_diff_px"] = float(contour_diff(result.contour, truth.contour))
     try:
-        out["model_contour_diff_px"] = float(contour_diff_masks(model_mask(template, result, capture),
-                                                                np.asarray(truth.alpha) >= 0.5))
+        repose = bool(not np.array_equal(result.reshape.posed_rest, template.vertices))
+        cam = model_camera_vertices(result.reshape, template, capture, repose=repose)
+        tri = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
+        cov = model_coverage(cam, tri, capture.calibration.color)
+        out["model_contour_diff_px"] = float(model_contour_diff(cov, truth.contour,
+                                                                exclude=end_part_filter(capture, truth.joints))["diff"])
     except Exception as err:  # a metric must not sink the result
         out["model_contour_diff_error"] = f"{type(err).__name__}: {err}"
-    true_j = truth_joints_camera(truth, capture)
-    for label, posed in (("rest", False), ("posed", True)):
-        try:
-            err = np.linalg.norm(rig_joints_camera(template, result, capture, posed=posed) - true_j, axis=1)
-        except Exception as e:  # e.g. an untracked limb joint
-            out[f"joint_error_{label}_error"] = f"{type(e).__name__}: {e}"
-            continue
-        out[f"joint_error_{label}_mean_m"] = float(np.mean(err))
-        out[f"joint_error_{label}_max_m"] = float(np.max(err))
-        out[f"joint_error_{label}_m"] = {n: float(e) for n, e in zip(JOINT_NAMES, err)}
+    err = np.linalg.norm(rig_joints_camera(template, result, capture, posed=False)
+                         - truth_joints_camera(truth, capture), axis=1)
+    out["joint_error_rest_mean_m"] = float(np.mean(err))
+    out["joint_error_rest_max_m"] = float(np.max(err))
+    out["joint_error_rest_m"] = {n: float(e) for n, e in zip(JOINT_NAMES, err)}
     return out

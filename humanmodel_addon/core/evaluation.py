@@ -292,3 +292,33 @@ def model_contour_diff(coverage, real_contour, *, exclude=None) -> dict:
     if exclude is not None:
         pts = pts[~exclude(pts)]
     return {"diff": contour_diff(pts, real_contour), "points": int(len(pts))}
+
+
+def end_part_filter(capture, joints=None):
+    """A filter for :func:`model_contour_diff`: points on the head, hands or feet (left out by §6.3).
+
+    The parts are cut by the segmentation's rule (§5.3.1.2) around the
+    joints projected into the color image.
+
+    Parameters
+    ----------
+    capture : Capture
+        Its calibration projects the joints.
+    joints : (20, 3) float64, optional
+        Depth-camera-frame joints (default: the capture's own skeleton).
+
+    Returns
+    -------
+    callable ``(N, 2) points -> (N,) bool``
+    """
+    from .camera import depth_points_to_color
+    from .segmentation import SegmentationParams, end_part_masks, pixel_scale
+    from .skeleton import JOINT_NAMES
+
+    j = capture.joints.positions if joints is None else np.asarray(joints, np.float64)
+    xy, z = depth_points_to_color(j, capture.calibration)
+    joints_xy = {n: xy[i] for i, n in enumerate(JOINT_NAMES)}
+    scale = pixel_scale(float(np.mean(z[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")]])),
+                        capture.calibration.color.fx)
+    return lambda pts: end_part_masks(np.asarray(pts, np.float64), joints_xy, scale,
+                                      SegmentationParams()).any(axis=0)

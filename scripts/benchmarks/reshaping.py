@@ -24,17 +24,6 @@ MODES = (("ours", "Xiong's (ours)"), ("kraevoy", "Kraevoy's"), ("truth", "Xiong'
 DISSERTATION_DIFF = {"ours": 1.3515, "kraevoy": 1.6955, "truth": 1.0298}
 
 
-def _end_part_filter(capture):
-    from humanmodel_addon.core.camera import depth_points_to_color
-    from humanmodel_addon.core.segmentation import SegmentationParams, end_part_masks, pixel_scale
-    from humanmodel_addon.core.skeleton import JOINT_NAMES
-
-    xy, z = depth_points_to_color(capture.joints.positions, capture.calibration)
-    joints_xy = {n: xy[i] for i, n in enumerate(JOINT_NAMES)}
-    scale = pixel_scale(float(np.mean(z[[0, 2]])), capture.calibration.color.fx)
-    return lambda pts: end_part_masks(pts, joints_xy, scale, SegmentationParams()).any(axis=0)
-
-
 def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
     """Matches farther than 2 intervals from the truth's corresponding contour point.
 
@@ -67,7 +56,7 @@ _ANCHOR_SETS: dict = {}
 
 
 def run(ctx) -> Section:
-    from humanmodel_addon.core.evaluation import model_contour_diff, model_coverage
+    from humanmodel_addon.core.evaluation import end_part_filter, model_contour_diff, model_coverage
     from humanmodel_addon.core.raster import quads_to_triangles
     from humanmodel_addon.core.reshaping import model_camera_vertices
 
@@ -88,7 +77,7 @@ def run(ctx) -> Section:
                 continue
             cam = model_camera_vertices(res.reshape, template, capture, repose=(mode == "ours_repose"))
             cov = model_coverage(cam, tris, capture.calibration.color)
-            diff = model_contour_diff(cov, truth.contour, exclude=_end_part_filter(capture))["diff"]
+            diff = model_contour_diff(cov, truth.contour, exclude=end_part_filter(capture, truth.joints))["diff"]
             true_cam = as_reported_camera(truth.vertices_camera, truth, capture)
             d, _ = cKDTree(true_cam).query(cam[body])
             t = res.reshape.timings

@@ -24,16 +24,15 @@ GOAL_MAX_CM = 12.0
 
 
 def _diff(res, capture, truth, prep):
-    from humanmodel_addon.core.evaluation import model_contour_diff, model_coverage
+    from humanmodel_addon.core.evaluation import end_part_filter, model_contour_diff, model_coverage
     from humanmodel_addon.core.raster import quads_to_triangles
     from humanmodel_addon.core.reshaping import model_camera_vertices
-    from benchmarks.reshaping import _end_part_filter
 
     t = prep.template
     tris = quads_to_triangles(t.face_vertex_counts, t.face_vertices)
     cam = model_camera_vertices(res.reshape, t, capture, repose=False)
     cov = model_coverage(cam, tris, capture.calibration.color)
-    return float(model_contour_diff(cov, truth.contour, exclude=_end_part_filter(capture))["diff"])
+    return float(model_contour_diff(cov, truth.contour, exclude=end_part_filter(capture, truth.joints))["diff"])
 
 
 def run(ctx) -> Section:
