@@ -124,8 +124,14 @@ def test_devices_simulated_overlay_in_each_state(run):
         assert np.all(diff[mask] <= np.array(rgb)) and np.all(diff[mask] >= 0)
 
 
-@pytest.mark.skip(reason="waits for core/pipeline.py ('Build HumanModel', issue 11's automatic flow): then build a "
-                         "model from run['saved'] with the pipeline's synchronous driver and check it has the "
-                         "template's topology")
 def test_devices_simulated_capture_builds_a_model(run):
-    pass
+    """The fully automatic flow: the capture the session saved goes through the whole pipeline."""
+    from humanmodel_addon.core import pipeline
+    from humanmodel_addon.core.template import SHIPPED_TEMPLATE
+
+    prepared = pipeline.prepare_template(cache_dir=SHIPPED_TEMPLATE.parents[1] / ".cache" / "encodings")
+    result = pipeline.run(load_capture(run["saved"]), prepared, texture=False)
+    assert result.vertices.shape == prepared.template.vertices.shape
+    assert np.all(np.isfinite(result.vertices))
+    height = result.vertices[:, 2].max() - result.vertices[:, 2].min()
+    assert 1.3 < height * result.reshape.placement.scale < 2.2, "a person's height in metres"
