@@ -201,8 +201,10 @@ class HUMANMODEL_OT_capture_live(bpy.types.Operator):
 
     _timer = None
     _source = None
-    _session = None
+    _view = None
     _progress = None
+    _shown = False
+    _told = False
 
     @classmethod
     def device_key(cls, context):
@@ -236,13 +238,11 @@ class HUMANMODEL_OT_capture_live(bpy.types.Operator):
             return _fail(self, context, why)
         try:
             from .. import devices
-            from ..core.capture_session import CaptureSession
-            from ..core.pose import template_pose_ranges
             from ..core.template import load_template
+            from .live import LiveView
 
             self._source = devices.open_source(key)
-            self._session = CaptureSession(template_pose_ranges(load_template()),
-                                           calibration=self._source.calibration, device=key)
+            self._view = LiveView(self._source, load_template(), device=key)
         except HumanModelError as err:
             self._close()
             return _fail(self, context, str(err))
@@ -269,6 +269,8 @@ class HUMANMODEL_OT_capture_live(bpy.types.Operator):
             self._timer = None
         if self._progress is not None:
             self._progress.end()
+        if getattr(context, "workspace", None) is not None:
+            context.workspace.status_text_set(None)
         self._close()
         runtime.state(context.scene).running = False
 
@@ -279,20 +281,30 @@ class HUMANMODEL_OT_capture_live(bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         try:
-            frame = self._source.read()
-            if frame is None:
+            update = self._view.tick()
+            if update is None:
                 return {"RUNNING_MODAL"}
-            update = self._session.step(self._source.now(), frame=frame)
         except HumanModelError as err:
             self._finish(context)
             return _fail(self, context, str(err))
         except Exception as err:
             self._finish(context)
             return _unexpected(self, context, "capturing", err)
+        if not self._shown:
+            from .live import LiveView
+
+            self._shown = LiveView.show_in_image_editor(context)
+            if not self._shown and not self._told:
+                self.report({"INFO"}, "Open an Image Editor and pick the image 'HumanModel Live' to see the guide")
+                self._told = True
+        if getattr(context, "workspace", None) is not None:
+            context.workspace.status_text_set(self._view.status_text())
         self._progress.update(update.progress, update.message)
         if update.captured is not None:
             self._finish(context)
-            _set_capture(context, update.captured, [], f"live: {self._session.device}")
+            _set_capture(context, update.captured, [], f"live: {self._view.session.device}")
+            if context.scene.humanmodel.auto_build:
+                bpy.ops.humanmodel.build("INVOKE_DEFAULT")
             return {"FINISHED"}
         return {"RUNNING_MODAL"}
 

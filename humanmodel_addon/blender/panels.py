@@ -76,7 +76,9 @@ class HUMANMODEL_PT_capture(_Base, bpy.types.Panel):
         row.operator("humanmodel.import_capture", icon="FILEBROWSER")
         key, why = operators.HUMANMODEL_OT_capture_live.device_key(context) if not bpy.app.background else \
             (None, "Live capture needs the Blender window")
-        _button(layout, "humanmodel.capture_live", "" if key else why, icon="OUTLINER_OB_CAMERA")
+        row = layout.row(align=True)
+        _button(row, "humanmodel.capture_live", "" if key else why, icon="OUTLINER_OB_CAMERA")
+        row.prop(context.scene.humanmodel, "auto_build", text="Build When Captured")
         if st.capture is not None:
             layout.label(text=f"Capture: {pathlib.Path(context.scene.humanmodel.capture_path).name}",
                          icon="CHECKMARK")

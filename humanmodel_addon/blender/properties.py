@@ -125,6 +125,9 @@ class HumanModelSceneProperties(bpy.types.PropertyGroup):
                                            description="Where the current capture was loaded from")
     params: bpy.props.PointerProperty(type=HumanModelParams)
     show_advanced: bpy.props.BoolProperty(name="Advanced", default=False)
+    auto_build: bpy.props.BoolProperty(
+        name="Build When Captured", default=False,
+        description="Start Build HumanModel as soon as the live capture is taken (the fully automatic flow of §6.1)")
 
 
 CLASSES = (HumanModelParams, HumanModelSceneProperties)
