@@ -75,6 +75,14 @@ class ReshapeParams:
         Pose the template's limbs to the participant's joint angles first.
     head_scale_from_face : bool
         Scale the head by the face tracker's scale when the capture has one.
+    limb_guide : bool
+        Look for each anchor's contour point near where it would be if the
+        template's limbs had the participant's joint positions (lengths and
+        angles from the skeleton; :func:`limb_guide_transforms`). Beyond the
+        dissertation: with the similarity placement alone, a participant with
+        longer legs than the template has knee anchors matched to thigh points,
+        and the mesh slides along the limb. Used for the matching only; the
+        decoded shape comes from the template's own encoding as before.
     match_anchor_spacing : bool
         Resample each contour path at its anchors' spacing before matching
         (see ``contour_matching.match_spacing_path``); False matches the
@@ -92,6 +100,7 @@ class ReshapeParams:
     repose: bool = False
     head_scale_from_face: bool = True
     match_anchor_spacing: bool = True
+    limb_guide: bool = False
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
     mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(
@@ -252,6 +261,50 @@ def repose_rotations(template: Template, joints_cam: np.ndarray, placement: Plac
     return rotations
 
 
+def limb_guide_transforms(template: Template, joints_cam: np.ndarray, placement: Placement) -> np.ndarray:
+    """Bone transforms (template space) putting each limb bone's head on the participant's joint.
+
+    Each limb bone (``REPOSE_BONES``) is turned to the participant's limb
+    direction and moved so its head lands on the participant's joint; its
+    children (forearm, hand, foot) follow and are moved onto their own joints
+    in turn, so limbs take the participant's lengths as well as angles. The
+    torso and head keep the placement. Untracked joints leave their bone as
+    its parent moves it.
+
+    Returns
+    -------
+    (B, 4, 4) float64
+    """
+    rest = template.joint_positions()
+    target = placement.inverse(joints_cam)
+    heads = template.bone_heads
+    n = len(template.bone_names)
+    limb = {bone: (JOINT_NAMES.index(a), JOINT_NAMES.index(b)) for bone, a, b in REPOSE_BONES}
+    head_joint = {template.bone_index(bone): ia for bone, (ia, _) in limb.items()}
+    for part, joint in (("hand_l", "WristLeft"), ("hand_r", "WristRight"), ("foot_l", "AnkleLeft"),
+                        ("foot_r", "AnkleRight")):
+        head_joint[template.bone_index(part)] = JOINT_NAMES.index(joint)
+    out = np.tile(np.eye(4), (n, 1, 1))
+    from .template import _topological_order
+
+    for b in _topological_order(template.bone_parents):
+        p = template.bone_parents[b]
+        parent = out[p] if p >= 0 else np.eye(4)
+        r = parent[:3, :3]
+        h_new = parent[:3, :3] @ heads[b] + parent[:3, 3]
+        name = template.bone_names[b]
+        j = head_joint.get(b)
+        if j is not None and np.all(np.isfinite(target[j])):
+            h_new = target[j]
+        if name in limb:
+            ia, ib = limb[name]
+            if np.all(np.isfinite(target[ia])) and np.all(np.isfinite(target[ib])):
+                r = _align(r @ (rest[ib] - rest[ia]), target[ib] - target[ia]) @ r
+        out[b, :3, :3] = r
+        out[b, :3, 3] = h_new - r @ heads[b]
+    return out
+
+
 def blended_transforms(template: Template, transforms: np.ndarray, vertex_ids: np.ndarray) -> np.ndarray:
     """Per vertex, the skinning-weighted blend of its bones' 4x4 transforms: (N, 4, 4)."""
     sel = np.isin(template.weight_vertex, vertex_ids)
@@ -330,11 +383,18 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         transforms = pose_transforms(template, repose_rotations(template, joints_cam, placement))
         posed = skin(template, transforms)
     cam = placement.apply(posed)
-    normals_cam = vertex_normals(cam, quads_to_triangles(template.face_vertex_counts, template.face_vertices))
+    tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
+    guide = cam
+    if params.limb_guide:
+        # Only for finding correspondences: the template with its limbs stretched
+        # and turned onto the participant's joints, so a knee anchor is looked
+        # for near the participant's knee. Shape and targets stay the template's.
+        guide = placement.apply(skin(template, limb_guide_transforms(template, joints_cam, placement)))
+    normals_cam = vertex_normals(guide, tris)
     timings["placement"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    xy_all = _project(cam, capture)
+    xy_all = _project(guide, capture)
     jxy = _project(placement.apply(template.joint_positions()), capture)
     if params.matching.proximity_unit == "shoulder":
         unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
@@ -383,7 +443,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     t0 = time.perf_counter()
     targets_cam = np.array(cam)  # start from the placed template; anchors are overwritten below
     for vids, txy in zip(sets, target_xy):
-        targets_cam[vids] = _back_project(txy, cam[vids, 2], capture)
+        targets_cam[vids] = _back_project(txy, guide[vids, 2], capture)
     for part, vids in anchors.end_sets.items():
         if part == "head":
             s, r, t = _head_similarity(template, posed, joints_cam, placement, capture, params)

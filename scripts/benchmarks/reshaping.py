@@ -20,7 +20,7 @@ from benchmarks.population import participants
 from benchmarks.runs import prepared, results
 
 MODES = (("ours", "Xiong's (ours)"), ("kraevoy", "Kraevoy's"), ("truth", "Xiong's + RC"),
-         ("ours_repose", "ours + reposing"))
+         ("ours_repose", "ours + reposing"), ("ours_guide", "ours + limb guide"))
 DISSERTATION_DIFF = {"ours": 1.3515, "kraevoy": 1.6955, "truth": 1.0298}
 
 

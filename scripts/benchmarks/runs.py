@@ -9,6 +9,7 @@ Modes
 ``kraevoy``      the same without segmentation: one path, all edge anchors (Table 6.2's baseline)
 ``truth``        ours on the simulator's true contour ("Xiong's + RC")
 ``ours_repose``  ours with the template posed to the participant's limb angles first
+``ours_guide``   ours with the limb guide (correspondences sought with the limbs on the participant's joints)
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import time
 
 from benchmarks.population import participants
 
-MODES = ("ours", "kraevoy", "truth", "ours_repose")
+MODES = ("ours", "kraevoy", "truth", "ours_repose", "ours_guide")
 
 
 def prepared(ctx):
@@ -40,6 +41,8 @@ def mode_params(mode: str):
         return dataclasses.replace(base, reshape=reshaping.ReshapeParams(mode="kraevoy"))
     if mode == "ours_repose":
         return dataclasses.replace(base, reshape=reshaping.ReshapeParams(repose=True))
+    if mode == "ours_guide":
+        return dataclasses.replace(base, reshape=reshaping.ReshapeParams(limb_guide=True))
     return base
 
 

@@ -71,3 +71,20 @@ def test_missing_skeleton_is_a_clear_error(prepared):
 def test_unknown_mode_is_refused():
     with pytest.raises(HumanModelError, match="mode"):
         reshaping.ReshapeParams(mode="magic")
+
+
+def test_limb_guide_puts_the_limb_joints_on_the_participants(prepared):
+    t = prepared.template
+    placement = reshaping.Placement(scale=1.0, rotation=np.eye(3), translation=np.zeros(3))
+    same = reshaping.limb_guide_transforms(t, t.joint_positions(), placement)
+    np.testing.assert_allclose(same, np.tile(np.eye(4), (len(t.bone_names), 1, 1)), atol=1e-9)
+    joints = t.joint_positions().copy()
+    for name, offset in (("ElbowLeft", [0.02, 0.0, -0.03]), ("WristLeft", [0.05, 0.01, -0.06]),
+                         ("KneeRight", [0.0, 0.0, -0.04]), ("AnkleRight", [-0.01, 0.0, -0.08])):
+        joints[JOINT_NAMES.index(name)] += offset
+    tr = reshaping.limb_guide_transforms(t, joints, placement)
+    for bone, joint in (("lowerarm_l", "ElbowLeft"), ("hand_l", "WristLeft"), ("calf_r", "KneeRight"),
+                        ("foot_r", "AnkleRight")):
+        b = t.bone_index(bone)
+        moved_head = tr[b, :3, :3] @ t.bone_heads[b] + tr[b, :3, 3]
+        np.testing.assert_allclose(moved_head, joints[JOINT_NAMES.index(joint)], atol=1e-9)
