@@ -146,6 +146,12 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     t0 = time.perf_counter()
     if callable(prepared):
         prepared = prepared()
+    if capture.joints is None and capture.body_index is not None and capture.calibration is not None:
+        # No skeleton (an open driver, a recording): estimate one from the body mask and depth.
+        from .skeleton_estimate import with_estimated_skeleton
+
+        capture = with_estimated_skeleton(capture, template=prepared.template)
+        warnings.append("the capture had no skeleton; its joints were estimated from the body mask and depth")
     yield step(0, t0)
 
     t0 = time.perf_counter()

@@ -88,3 +88,14 @@ def test_limb_guide_puts_the_limb_joints_on_the_participants(prepared):
         b = t.bone_index(bone)
         moved_head = tr[b, :3, :3] @ t.bone_heads[b] + tr[b, :3, 3]
         np.testing.assert_allclose(moved_head, joints[JOINT_NAMES.index(joint)], atol=1e-9)
+
+
+def test_a_capture_without_skeleton_gets_an_estimated_one(prepared):
+    import dataclasses
+
+    from humanmodel_addon.core import simulator
+
+    capture, truth = simulator.simulate_participant(7, params=simulator.SimulatorParams(supersample=1))
+    result = pipeline.run(dataclasses.replace(capture, joints=None), prepared, texture=False)
+    assert any("estimated" in w for w in result.warnings)
+    assert result.vertices.shape == prepared.template.vertices.shape
