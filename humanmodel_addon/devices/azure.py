@@ -11,7 +11,6 @@ documented flow; not run on a device here.
 """
 from __future__ import annotations
 
-import importlib
 import time
 from typing import Callable, Optional
 
@@ -19,20 +18,16 @@ import numpy as np
 
 from ..core.capture import Calibration, Intrinsics
 from ..core.capture_session import Frame
-from .base import Capabilities, DeviceUnavailable, FrameSource
+from .base import Capabilities, DeviceUnavailable, FrameSource, import_device_library
 
 INSTALL_PYK4A = ("install the Azure Kinect Sensor SDK (libk4a; learn.microsoft.com/azure/kinect-dk/sensor-sdk-download), "
                  "then `pip install pyk4a` into Blender's Python")
 
 
 def import_pyk4a(module=None):
-    if module is not None:
-        return module
-    try:
-        return importlib.import_module("pyk4a")
-    except ImportError as err:
-        raise DeviceUnavailable(f"Azure Kinect needs `pyk4a`, which is not installed ({err}): {INSTALL_PYK4A}",
-                                missing="library", install="pip install pyk4a") from None
+    """The ``pyk4a`` module (or ``module`` when given); raises DeviceUnavailable when missing."""
+    return import_device_library("pyk4a", module=module, needed_by="Azure Kinect", how=INSTALL_PYK4A,
+                                 install="pip install pyk4a")
 
 
 class AzureKinect(FrameSource):

@@ -153,3 +153,30 @@ class FrameSource(abc.ABC):
 
     def _close(self) -> None:
         pass
+
+
+def import_device_library(name: str, *, module=None, needed_by: str, how: str, install: str):
+    """Import an optional device library, or raise :class:`DeviceUnavailable` saying how to get it.
+
+    Parameters
+    ----------
+    name : str
+        The module to import (``"freenect"``, ``"pylibfreenect2"``, ``"pyk4a"``).
+    module : module, optional
+        Use this instead (tests pass a fake).
+    needed_by : str
+        What needs it, for the message ("Kinect v2").
+    how : str
+        The full installation advice.
+    install : str
+        The one command, for the panel.
+    """
+    if module is not None:
+        return module
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError as err:
+        raise DeviceUnavailable(f"{needed_by} needs `{name}`, which is not installed ({err}): {how}",
+                                missing="library", install=install) from None

@@ -14,7 +14,6 @@ in :mod:`.kinect_v1_usb`.
 """
 from __future__ import annotations
 
-import importlib
 import time
 from typing import Callable, Optional
 
@@ -23,7 +22,7 @@ import numpy as np
 from ..core.capture import Calibration, Intrinsics
 from ..core.capture_session import Frame
 from ..core.importers import disparity_to_mm
-from .base import Capabilities, DeviceUnavailable, FrameSource
+from .base import Capabilities, DeviceUnavailable, FrameSource, import_device_library
 
 #: libfreenect format codes (include/libfreenect.h), used when the wrapper lacks the names.
 VIDEO_RGB = 0
@@ -40,15 +39,9 @@ INSTALL_FREENECT = ("on Debian/Ubuntu `sudo apt install libfreenect-dev` then `p
 
 
 def import_freenect(module=None):
-    """The ``freenect`` module (or ``module`` when given); raises :class:`DeviceUnavailable` when missing."""
-    if module is not None:
-        return module
-    try:
-        return importlib.import_module("freenect")
-    except ImportError as err:
-        raise DeviceUnavailable(f"libfreenect's Python wrapper `freenect` is not installed ({err}): "
-                                f"{INSTALL_FREENECT}", missing="library",
-                                install="sudo apt install libfreenect-dev && pip install freenect") from None
+    """The ``freenect`` module (or ``module`` when given); raises DeviceUnavailable when missing."""
+    return import_device_library("freenect", module=module, needed_by="Kinect v1 (libfreenect's Python wrapper)", how=INSTALL_FREENECT,
+                                 install="sudo apt install libfreenect-dev && pip install freenect")
 
 
 class KinectV1(FrameSource):

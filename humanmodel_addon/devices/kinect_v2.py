@@ -13,7 +13,6 @@ Windows SDK). Written from the documented flow; not run on a device here.
 """
 from __future__ import annotations
 
-import importlib
 import time
 from typing import Callable, Optional
 
@@ -21,7 +20,7 @@ import numpy as np
 
 from ..core.capture import Calibration, Intrinsics
 from ..core.capture_session import Frame
-from .base import Capabilities, DeviceUnavailable, FrameSource
+from .base import Capabilities, DeviceUnavailable, FrameSource, import_device_library
 
 INSTALL_PYLIBFREENECT2 = ("build libfreenect2 from source (github.com/OpenKinect/libfreenect2; it is not packaged "
                           "by Debian), set LIBFREENECT2_INSTALL_PREFIX, then `pip install pylibfreenect2` into "
@@ -29,14 +28,9 @@ INSTALL_PYLIBFREENECT2 = ("build libfreenect2 from source (github.com/OpenKinect
 
 
 def import_pylibfreenect2(module=None):
-    if module is not None:
-        return module
-    try:
-        return importlib.import_module("pylibfreenect2")
-    except ImportError as err:
-        raise DeviceUnavailable(f"Kinect v2 needs `pylibfreenect2`, which is not installed ({err}): "
-                                f"{INSTALL_PYLIBFREENECT2}", missing="library",
-                                install="pip install pylibfreenect2") from None
+    """The ``pylibfreenect2`` module (or ``module`` when given); raises DeviceUnavailable when missing."""
+    return import_device_library("pylibfreenect2", module=module, needed_by="Kinect v2", how=INSTALL_PYLIBFREENECT2,
+                                 install="pip install pylibfreenect2")
 
 
 class KinectV2(FrameSource):
