@@ -146,6 +146,12 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     t0 = time.perf_counter()
     if callable(prepared):
         prepared = prepared()
+    if capture.body_index is None and capture.calibration is not None and contour is None:
+        # No body tracking (an open driver, a TUM or fakenect recording): find the person in the depth image.
+        from .person_mask import with_estimated_body_mask
+
+        capture = with_estimated_body_mask(capture)
+        warnings.append("the capture had no body mask; the person was found in the depth image")
     if capture.joints is None and capture.body_index is not None and capture.calibration is not None:
         # No skeleton (an open driver, a recording): estimate one from the body mask and depth.
         from .skeleton_estimate import with_estimated_skeleton

@@ -35,6 +35,31 @@ def _diff(res, capture, truth, prep):
     return float(model_contour_diff(cov, truth.contour, exclude=end_part_filter(capture, truth.joints))["diff"])
 
 
+def _bare_captures(ctx, people) -> list:
+    """Each capture stripped of body mask, skeleton and face, run through the whole pipeline."""
+    import dataclasses
+
+    from humanmodel_addon.core import pipeline
+    from humanmodel_addon.core.errors import HumanModelError
+    from humanmodel_addon.core.person_mask import estimate_body_mask
+    from benchmarks.runs import prepared
+
+    out = []
+    for i, (capture, truth) in enumerate(people):
+        row = {"participant": i + 1}
+        try:
+            mask = estimate_body_mask(capture)
+            row["iou"] = float((mask & capture.body_index).sum() / (mask | capture.body_index).sum())
+            bare = dataclasses.replace(capture, body_index=None, joints=None, face=None)
+            res = pipeline.run(bare, prepared(ctx), texture=False)
+            row["ran"] = True
+            row["diff_px"] = _diff(res, capture, truth, prepared(ctx))
+        except HumanModelError as err:
+            row["error"] = str(err)
+        out.append(row)
+    return out
+
+
 def run(ctx) -> Section:
     from humanmodel_addon.core import pipeline
     from humanmodel_addon.core.errors import HumanModelError
@@ -138,9 +163,18 @@ def run(ctx) -> Section:
           + "\nGoals:\n\n" + "".join(f"- {name}: {value:.3f} — {'met' if ok else 'NOT met'}\n"
                                      for name, ok, value in goals)
           + (f"\nEstimate failures: {failures}\n" if failures else ""))
+    bare = _bare_captures(ctx, people)
+    md += ("\nCaptures with neither body mask nor skeleton (an open driver, a TUM or fakenect recording): the "
+           "person found in the depth image (IoU with the simulator's body mask), then the whole pipeline "
+           "(no texture):\n\n"
+           + md_table(["#", "mask IoU", "ran", "model-contour Diff px"],
+                      [[b["participant"], f"{b['iou']:.3f}" if "iou" in b else "failed",
+                        "yes" if b.get("ran") else f"no: {b.get('error', '')}",
+                        f"{b['diff_px']:.3f}" if "diff_px" in b else ""] for b in bare]))
     for name, ok, value in goals:
         print(f"[skeleton] {name}: {value:.3f} {'met' if ok else 'NOT met'}")
     return Section("skeleton", {
+        "depth_only_captures": bare,
         "median_cm": overall_median, "max_cm": overall_max,
         "seconds_median": float(np.median(seconds)), "seconds_max": float(np.max(seconds)),
         "per_joint_cm": {n: {"median": float(np.median(E[:, j])), "max": float(E[:, j].max()),
