@@ -18,7 +18,7 @@ import numpy as np
 
 from ..core.capture import Calibration, Intrinsics
 from ..core.capture_session import Frame
-from .base import Capabilities, DeviceUnavailable, FrameSource, import_device_library
+from .base import Capabilities, DeviceUnavailable, LibraryFrameSource, import_device_library
 
 INSTALL_PYK4A = ("install the Azure Kinect Sensor SDK (libk4a; learn.microsoft.com/azure/kinect-dk/sensor-sdk-download), "
                  "then `pip install pyk4a` into Blender's Python")
@@ -30,7 +30,7 @@ def import_pyk4a(module=None):
                                  install="pip install pyk4a")
 
 
-class AzureKinect(FrameSource):
+class AzureKinect(LibraryFrameSource):
     """Azure Kinect color + depth (registered to color) through pyk4a.
 
     Parameters
@@ -44,22 +44,12 @@ class AzureKinect(FrameSource):
     name = "azure-kinect"
 
     def __init__(self, *, module=None, clock: Callable[[], float] = time.monotonic):
-        super().__init__()
-        self._module_override = module
-        self._clock = clock
+        super().__init__(module=module, clock=clock)
         self._k4a = None
-        self._calibration: Optional[Calibration] = None
 
     @property
     def capabilities(self) -> Capabilities:
         return Capabilities(color=True, depth=True, registered_depth=True)
-
-    @property
-    def calibration(self) -> Optional[Calibration]:
-        return self._calibration
-
-    def now(self) -> float:
-        return self._clock()
 
     def _open(self) -> None:
         lib = import_pyk4a(self._module_override)

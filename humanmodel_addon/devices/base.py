@@ -23,7 +23,7 @@ from __future__ import annotations
 import abc
 import dataclasses
 import time
-from typing import Iterator, Optional
+from typing import Callable, Iterator, Optional
 
 from ..core.capture import Calibration
 from ..core.capture_session import Frame
@@ -153,6 +153,28 @@ class FrameSource(abc.ABC):
 
     def _close(self) -> None:
         pass
+
+
+class LibraryFrameSource(FrameSource):
+    """A frame source driven by an optional device library (freenect, pylibfreenect2, pyk4a).
+
+    Keeps what those sources share: the library module override (tests pass a
+    fake), the host clock that stamps frames, and the calibration read from the
+    device when it opens (``self._calibration``).
+    """
+
+    def __init__(self, *, module=None, clock: Callable[[], float] = time.monotonic):
+        super().__init__()
+        self._module_override = module
+        self._clock = clock
+        self._calibration: Optional[Calibration] = None
+
+    @property
+    def calibration(self) -> Optional[Calibration]:
+        return self._calibration
+
+    def now(self) -> float:
+        return self._clock()
 
 
 def import_device_library(name: str, *, module=None, needed_by: str, how: str, install: str):

@@ -22,7 +22,7 @@ import numpy as np
 from ..core.capture import Calibration, Intrinsics
 from ..core.capture_session import Frame
 from ..core.importers import disparity_to_mm
-from .base import Capabilities, DeviceUnavailable, FrameSource, import_device_library
+from .base import Capabilities, DeviceUnavailable, LibraryFrameSource, import_device_library
 
 #: libfreenect format codes (include/libfreenect.h), used when the wrapper lacks the names.
 VIDEO_RGB = 0
@@ -44,7 +44,7 @@ def import_freenect(module=None):
                                  install="sudo apt install libfreenect-dev && pip install freenect")
 
 
-class KinectV1(FrameSource):
+class KinectV1(LibraryFrameSource):
     """Kinect v1 (Xbox 360 / Kinect for Windows) color + depth through libfreenect.
 
     Parameters
@@ -63,26 +63,16 @@ class KinectV1(FrameSource):
 
     def __init__(self, *, index: int = 0, registered: bool = True, module=None,
                  clock: Callable[[], float] = time.monotonic):
-        super().__init__()
+        super().__init__(module=module, clock=clock)
         self.index = int(index)
         self.registered = bool(registered)
-        self._module_override = module
-        self._clock = clock
         self._fn = None
         self._depth_format = DEPTH_11BIT
-        self._calibration: Optional[Calibration] = None
 
     @property
     def capabilities(self) -> Capabilities:
         return Capabilities(color=True, depth=True, tilt=True, led=True,
                             registered_depth=self._depth_format == DEPTH_REGISTERED)
-
-    @property
-    def calibration(self) -> Optional[Calibration]:
-        return self._calibration
-
-    def now(self) -> float:
-        return self._clock()
 
     def _open(self) -> None:
         fn = import_freenect(self._module_override)

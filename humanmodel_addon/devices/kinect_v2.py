@@ -20,7 +20,7 @@ import numpy as np
 
 from ..core.capture import Calibration, Intrinsics
 from ..core.capture_session import Frame
-from .base import Capabilities, DeviceUnavailable, FrameSource, import_device_library
+from .base import Capabilities, DeviceUnavailable, LibraryFrameSource, import_device_library
 
 INSTALL_PYLIBFREENECT2 = ("build libfreenect2 from source (github.com/OpenKinect/libfreenect2; it is not packaged "
                           "by Debian), set LIBFREENECT2_INSTALL_PREFIX, then `pip install pylibfreenect2` into "
@@ -33,7 +33,7 @@ def import_pylibfreenect2(module=None):
                                  install="pip install pylibfreenect2")
 
 
-class KinectV2(FrameSource):
+class KinectV2(LibraryFrameSource):
     """Kinect v2 color + registered depth through pylibfreenect2.
 
     Parameters
@@ -49,23 +49,13 @@ class KinectV2(FrameSource):
     name = "kinect-v2"
 
     def __init__(self, *, pipeline: str = "cpu", module=None, clock: Callable[[], float] = time.monotonic):
-        super().__init__()
+        super().__init__(module=module, clock=clock)
         self.pipeline = pipeline
-        self._module_override = module
-        self._clock = clock
         self._lib = None
-        self._calibration: Optional[Calibration] = None
 
     @property
     def capabilities(self) -> Capabilities:
         return Capabilities(color=True, depth=True, registered_depth=True)
-
-    @property
-    def calibration(self) -> Optional[Calibration]:
-        return self._calibration
-
-    def now(self) -> float:
-        return self._clock()
 
     def _open(self) -> None:
         lib = import_pylibfreenect2(self._module_override)
