@@ -16,6 +16,18 @@ def read_vertices(mesh: bpy.types.Mesh) -> np.ndarray:
     return co.reshape(-1, 3).astype(np.float64)
 
 
+def read_evaluated_vertices(obj: bpy.types.Object) -> np.ndarray:
+    """(V, 3) float64 positions of an object's mesh after its modifiers (e.g. the Armature), object space."""
+    deps = bpy.context.evaluated_depsgraph_get()
+    deps.update()
+    ev = obj.evaluated_get(deps)
+    mesh = ev.to_mesh()
+    try:
+        return read_vertices(mesh)
+    finally:
+        ev.to_mesh_clear()
+
+
 def write_vertices(mesh: bpy.types.Mesh, vertices: np.ndarray) -> None:
     """Set every vertex position (object space) and tag the mesh for redraw."""
     mesh.vertices.foreach_set("co", np.ascontiguousarray(vertices, np.float32).ravel())

@@ -12,9 +12,7 @@ import numpy as np
 
 from ..core.evaluation import contour_diff
 from ..core.raster import quads_to_triangles
-from ..core.reshaping import color_frame_joints, repose_rotations
 from ..core.skeleton import JOINT_NAMES
-from ..core.template import pose_transforms
 
 
 def load_truth_if_any(folder):
@@ -26,21 +24,13 @@ def load_truth_if_any(folder):
     return None
 
 
-def rig_joints_camera(template, result, capture, *, posed: bool) -> np.ndarray:
-    """(20, 3) joints of the refit rig in the color camera frame, metres.
+def rig_joints_camera(template, result) -> np.ndarray:
+    """(20, 3) joints of the refit rig (rest pose) placed by the reshaping's similarity, color camera, metres.
 
-    ``posed=False``: the rest-pose rig placed by the reshaping's similarity.
-    ``posed=True``: additionally the limbs turned to the capture's skeleton
-    (``reshaping.repose_rotations`` about the refit bone heads), as the rig
-    would be posed to follow the person.
+    Without the ``repose`` option the reshaping fits the participant's limb
+    angles into the rest shape, so the rest-pose rig is the one to compare.
     """
     joints = template.joint_positions(result.bone_heads, result.bone_tails)
-    if posed:
-        placement = result.reshape.placement
-        rot = repose_rotations(template, color_frame_joints(capture), placement)
-        transforms = pose_transforms(template, rot, heads=result.bone_heads)
-        h = np.column_stack([joints, np.ones(len(joints))])
-        joints = np.einsum("nij,nj->ni", transforms[template.kinect_bones], h)[:, :3]
     return result.reshape.placement.apply(joints)
 
 
@@ -79,7 +69,7 @@ def measure(template, result, capture, truth) -> dict:
                                                                 exclude=end_part_filter(capture, truth.joints))["diff"])
     except Exception as err:  # a metric must not sink the result
         out["model_contour_diff_error"] = f"{type(err).__name__}: {err}"
-    err = np.linalg.norm(rig_joints_camera(template, result, capture, posed=False)
+    err = np.linalg.norm(rig_joints_camera(template, result)
                          - truth_joints_camera(truth, capture), axis=1)
     out["joint_error_rest_mean_m"] = float(np.mean(err))
     out["joint_error_rest_max_m"] = float(np.max(err))

@@ -139,6 +139,9 @@ class ReshapeResult:
         The template as matched (posed when ``repose``), template space.
     segmentation : Segmentation or None
         None in the ``kraevoy`` mode.
+    anchor_sets : tuple of (n_k,) int64
+        The edge anchors (vertex indices) of each matched set: the eight
+        paths' sets, or one set of all edge anchors in the ``kraevoy`` mode.
     anchor_xy : tuple of (n_k, 2) float64
         Projected edge anchors per matched set.
     target_xy : tuple of (n_k, 2) float64
@@ -158,6 +161,7 @@ class ReshapeResult:
     placement: Placement
     posed_rest: np.ndarray
     segmentation: Optional[Segmentation]
+    anchor_sets: tuple
     anchor_xy: tuple
     target_xy: tuple
     matched: tuple
@@ -331,7 +335,7 @@ def _back_project(xy: np.ndarray, z: np.ndarray, capture: Capture) -> np.ndarray
     return np.column_stack([norm * z[:, None], z])
 
 
-def _head_similarity(template: Template, posed: np.ndarray, joints_cam: np.ndarray, placement: Placement,
+def _head_similarity(template: Template, joints_cam: np.ndarray, placement: Placement,
                      capture: Capture, params: ReshapeParams) -> tuple[float, np.ndarray, np.ndarray]:
     """Head transform in camera space: rotate about the neck to the neck→head direction, optionally scale."""
     rest_j = template.joint_positions()
@@ -446,7 +450,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         targets_cam[vids] = _back_project(txy, guide[vids, 2], capture)
     for part, vids in anchors.end_sets.items():
         if part == "head":
-            s, r, t = _head_similarity(template, posed, joints_cam, placement, capture, params)
+            s, r, t = _head_similarity(template, joints_cam, placement, capture, params)
             targets_cam[vids] = s * cam[vids] @ r.T + t
         else:
             j = JOINT_NAMES.index(END_PART_JOINTS[part])
@@ -465,7 +469,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     result = mean_value.decode(encoding, targets, params=params.mean_value)
     timings["decoding"] = time.perf_counter() - t0
     return ReshapeResult(vertices=result.vertices, placement=placement, posed_rest=posed, segmentation=seg,
-                         anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
+                         anchor_sets=tuple(sets), anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
                          anchor_targets=targets, decode=result, timings=timings, joints_cam=joints_cam)
 
 

@@ -39,20 +39,13 @@ def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
     true_xy = true_xy[:, :2] / true_xy[:, 2:3]
     tree = cKDTree(truth.contour)
     wrong = evaluable = 0
-    for vids, target, matched in zip(prepared_anchor_sets(res), rs.target_xy, rs.matched):
+    for vids, target, matched in zip(rs.anchor_sets, rs.target_xy, rs.matched):
         gap, j = tree.query(true_xy[vids])
         on_rim = matched & (gap <= 1.5)
         d = np.linalg.norm(target - truth.contour[j], axis=1)
         wrong += int(np.sum(on_rim & (d > 2 * interval)))
         evaluable += int(on_rim.sum())
     return wrong, evaluable
-
-
-def prepared_anchor_sets(res):
-    return _ANCHOR_SETS[res.reshape.segmentation is None]
-
-
-_ANCHOR_SETS: dict = {}
 
 
 def run(ctx) -> Section:
@@ -62,8 +55,6 @@ def run(ctx) -> Section:
 
     prep = prepared(ctx)
     template = prep.template
-    _ANCHOR_SETS[False] = prep.anchors.edge_sets
-    _ANCHOR_SETS[True] = (prep.anchors.edge_indices,)
     tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
     end = np.concatenate([template.part_vertices(p) for p in ("head", "hand_l", "hand_r", "foot_l", "foot_r")])
     body = np.setdiff1d(np.arange(template.n_vertices), end)

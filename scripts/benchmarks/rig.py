@@ -52,7 +52,7 @@ def run(ctx) -> Section:
                 failures.append(f"participant {i} ({label}): {result}")
                 row += [np.nan] * 4
                 continue
-            d = metrics.rig_joints_camera(template, result, capture, posed=False) - true_j
+            d = metrics.rig_joints_camera(template, result) - true_j
             err = np.linalg.norm(d, axis=1)
             per_joint[label].append(err)
             row += [float(err.mean()), float(np.linalg.norm(d[:, :2], axis=1).mean()), float(np.abs(d[:, 2]).mean()),

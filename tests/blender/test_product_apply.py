@@ -97,27 +97,17 @@ def test_apply_keeps_everything_but_the_shape(template_objects):
         assert np.abs(np.array(rig.data.bones[name].tail_local) - ends[2 * b + 1]).max() < 1e-5, name
 
 
-def _evaluated(body):
-    deps = bpy.context.evaluated_depsgraph_get()
-    deps.update()
-    ev = body.evaluated_get(deps)
-    mesh = ev.to_mesh()
-    co = mesh_io.read_vertices(mesh)
-    ev.to_mesh_clear()
-    return co
-
-
 def test_armature_still_deforms_the_new_body(template_objects):
     scene = bpy.context.scene
     _build(scene)
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}
     body, rig = _objects(scene)
-    rest = _evaluated(body)
+    rest = mesh_io.read_evaluated_vertices(body)
     assert np.abs(rest - mesh_io.read_vertices(body.data)).max() < 1e-5  # rest pose = the new shape
     pb = rig.pose.bones["lowerarm_l"]
     pb.rotation_mode = "XYZ"
     pb.rotation_euler = (0.8, 0.0, 0.0)
-    moved = np.linalg.norm(_evaluated(body) - rest, axis=1)
+    moved = np.linalg.norm(mesh_io.read_evaluated_vertices(body) - rest, axis=1)
     hand = body.vertex_groups["hand_l"].index
     ids = [v.index for v in body.data.vertices if any(g.group == hand and g.weight > 0.5 for g in v.groups)]
     assert moved[ids].min() > 0.02 and moved[rest[:, 0] < -0.2].max() < 1e-6

@@ -42,23 +42,13 @@ def test_template_units_and_orientation(template_objects):
     assert abs(co[:, 2].min()) < 1e-6 and 1.5 < co[:, 2].max() < 1.9
 
 
-def _evaluated(body):
-    deps = bpy.context.evaluated_depsgraph_get()
-    deps.update()
-    ev = body.evaluated_get(deps)
-    mesh = ev.to_mesh()
-    co = mesh_io.read_vertices(mesh)
-    ev.to_mesh_clear()
-    return co
-
-
 def test_rotating_a_bone_moves_its_group_only(template_objects):
     body, rig = template_objects
-    rest = _evaluated(body)
+    rest = mesh_io.read_evaluated_vertices(body)
     pb = rig.pose.bones["lowerarm_l"]
     pb.rotation_mode = "XYZ"
     pb.rotation_euler = (0.8, 0.0, 0.0)
-    posed = _evaluated(body)
+    posed = mesh_io.read_evaluated_vertices(body)
     moved = np.linalg.norm(posed - rest, axis=1)
     group = body.vertex_groups["hand_l"].index
     hand = [v.index for v in body.data.vertices if any(g.group == group and g.weight > 0.5 for g in v.groups)]

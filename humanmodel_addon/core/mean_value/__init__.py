@@ -354,17 +354,19 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
     full_obj = decoding.Objective(enc.full_rings(), free)
     size = float(np.ptp(enc.vertices, axis=0).max())
     tol = (params.g_tol * size) ** 2
+
+    def gauss_newton(obj, X, iterations, hist):
+        return decoding.gauss_newton(obj, X, iterations=iterations, cg_iterations=params.cg_iterations,
+                                     cg_tol=params.cg_tol, halvings=params.halvings, history=hist, tol=tol,
+                                     direct=params.direct, reuse_factorisation=params.reuse_factorisation,
+                                     refactor_steps=params.refactor_steps)
     if params.schedule == "flat":
         X = enc.vertices.copy()                      # the template's own coordinates as the first guess
         X[enc.anchor_indices] = A
         timings["setup"] = time.perf_counter() - t0
         t1 = time.perf_counter()
         hist: list = []
-        X, g = decoding.gauss_newton(full_obj, X, iterations=params.flat_iterations,
-                                     cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
-                                     reuse_factorisation=params.reuse_factorisation,
-                                     refactor_steps=params.refactor_steps)
+        X, g = gauss_newton(full_obj, X, params.flat_iterations, hist)
         history += [("final", v) for v in hist]
         timings["final"] = time.perf_counter() - t1
         return DecodeResult(X, g, history, timings)
@@ -385,11 +387,7 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
             present[rs.owners] = True
             obj = decoding.Objective(rs, present & free)
             hist = []
-            X, _ = decoding.gauss_newton(obj, X, iterations=params.gn_iterations,
-                                         cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                         halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
-                                     reuse_factorisation=params.reuse_factorisation,
-                                     refactor_steps=params.refactor_steps)
+            X, _ = gauss_newton(obj, X, params.gn_iterations, hist)
             history += [(f"round {rnd}", v) for v in hist]
             timings["intermediate"] += time.perf_counter() - t1
     t1 = time.perf_counter()
@@ -399,11 +397,7 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
         X, g = decoding.gauss_seidel(full_obj, X, classes, sweeps=params.gs_sweeps,
                                      halvings=params.halvings, history=hist)
     else:
-        X, g = decoding.gauss_newton(full_obj, X, iterations=params.final_gn_iterations,
-                                     cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
-                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
-                                     reuse_factorisation=params.reuse_factorisation,
-                                     refactor_steps=params.refactor_steps)
+        X, g = gauss_newton(full_obj, X, params.final_gn_iterations, hist)
     history += [("final", v) for v in hist]
     timings["final"] = time.perf_counter() - t1
     return DecodeResult(X, full_obj.value(X), history, timings)
