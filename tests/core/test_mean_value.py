@@ -7,7 +7,7 @@ import pytest
 
 from humanmodel_addon.core import mean_value as mv
 from humanmodel_addon.core.errors import HumanModelError
-from humanmodel_addon.core.mean_value import kernels, topology
+from humanmodel_addon.core.mean_value import decoding, kernels, topology
 
 _spec = importlib.util.spec_from_file_location(
     "mv_meshes", pathlib.Path(__file__).with_name("test_mean_value_meshes.py"))
@@ -98,13 +98,20 @@ def test_mean_value_jacobian_matches_finite_differences():
         assert np.abs(J - blocks[e]).max() < 1e-6
 
 
-@pytest.mark.parametrize("schedule", ["fast", "dissertation", "flat"])
+def _schedule(schedule, **kw):
+    """"recommended" is mv.RECOMMENDED (fast + secant steps); the others with direct solves."""
+    if schedule == "recommended":
+        return mv.RECOMMENDED
+    return mv.MeanValueParams(schedule=schedule, direct=True, **kw)
+
+
+@pytest.mark.parametrize("schedule", ["fast", "dissertation", "flat", "recommended"])
 @pytest.mark.parametrize("name", sorted(SMALL))
 def test_mean_value_decode_unchanged_and_similar_anchors(name, schedule):
     V, c, f = SMALL[name]()
     anchors = _anchors(V)
     enc = mv.encode(V, c, f, anchors)
-    params = mv.MeanValueParams(schedule=schedule, direct=True, final_gn_iterations=4)
+    params = _schedule(schedule, final_gn_iterations=4)
     same = mv.decode(enc, V[anchors], params=params)
     assert np.abs(same.vertices - V).max() <= 1e-9 * _size(V)
     if schedule == "flat":
@@ -114,13 +121,13 @@ def test_mean_value_decode_unchanged_and_similar_anchors(name, schedule):
     assert np.abs(moved.vertices - (s * V @ R.T + t)).max() <= 1e-6 * s * _size(V)
 
 
-@pytest.mark.parametrize("schedule", ["fast", "dissertation", "flat"])
+@pytest.mark.parametrize("schedule", ["fast", "dissertation", "flat", "recommended"])
 def test_mean_value_g_never_increases_within_a_phase(schedule):
     V, c, f = meshes.quad_sphere(6)
     anchors = _anchors(V, seed=2)
     enc = mv.encode(V, c, f, anchors)
     A = V[anchors] * np.array([1.2, 1.0, 0.9]) + 0.05 * np.sin(3 * V[anchors])
-    res = mv.decode(enc, A, params=mv.MeanValueParams(schedule=schedule, direct=True))
+    res = mv.decode(enc, A, params=_schedule(schedule))
     assert np.allclose(res.vertices[anchors], A)
     phases = {}
     for phase, g in res.g_history:
@@ -139,6 +146,51 @@ def test_mean_value_hierarchical_decode_reaches_the_flat_minimum():
     flat = mv.decode(enc, A, params=mv.MeanValueParams(schedule="flat", direct=True))
     fast = mv.decode(enc, A, params=mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=6))
     assert fast.g <= flat.g * (1 + 1e-6)
+
+
+def test_mean_value_restricted_objective_has_the_same_value_and_gradient():
+    V, c, f = meshes.cylinder(10, 6)
+    anchors = _anchors(V, seed=5)
+    enc = mv.encode(V, c, f, anchors)
+    free = np.ones(len(V), dtype=bool)
+    free[anchors] = False
+    full = decoding.Objective(enc.full_rings(), free)
+    rng = np.random.default_rng(8)
+    X = V + 0.02 * _size(V) * rng.normal(size=V.shape)
+    live = full.restricted(X)
+    assert live.rs.owners.size < full.rs.owners.size       # some rings touch anchors only
+    Y = X.copy()
+    Y[free] += 0.01 * _size(V) * rng.normal(size=(int(free.sum()), 3))   # anchors stay: the constant holds
+    assert live.value(Y) == pytest.approx(full.value(Y), rel=1e-12)
+    (r_f, J_f), (r_l, J_l) = full.linearise(Y), live.linearise(Y)
+    assert np.allclose(J_l.T @ r_l.ravel(), J_f.T @ r_f.ravel(), rtol=1e-10, atol=1e-14)
+
+
+def test_mean_value_secant_steps_never_raise_g_and_beat_chord_steps():
+    V, c, f = meshes.quad_sphere(6)
+    anchors = _anchors(V, seed=4)
+    enc = mv.encode(V, c, f, anchors)
+    A = V[anchors] * np.array([1.25, 0.9, 1.1]) + 0.04 * np.cos(4 * V[anchors])
+    kw = dict(schedule="fast", direct=True, final_gn_iterations=12, refactor_steps=1)
+    chord = mv.decode(enc, A, params=mv.MeanValueParams(**kw))
+    secant = mv.decode(enc, A, params=mv.MeanValueParams(**kw, secant_memory=8))
+    g = [v for _, v in secant.g_history]
+    assert len(g) >= 2 and np.all(np.diff(g) < 0)
+    assert secant.g <= chord.g * (1 + 1e-12)
+    assert np.abs(secant.vertices[anchors] - A).max() == 0.0
+
+
+def test_mean_value_relative_stopping_rule_ends_early():
+    V, c, f = meshes.quad_sphere(6)
+    anchors = _anchors(V, seed=4)
+    enc = mv.encode(V, c, f, anchors)
+    A = V[anchors] * np.array([1.1, 0.95, 1.0])
+    kw = dict(schedule="fast", direct=True, final_gn_iterations=50, secant_memory=8)
+    loose = mv.decode(enc, A, params=mv.MeanValueParams(**kw, rel_tol=1e-3))
+    tight = mv.decode(enc, A, params=mv.MeanValueParams(**kw, rel_tol=1e-12))
+    g = [v for _, v in loose.g_history]
+    assert (g[-2] - g[-1]) <= 1e-3 * g[-1] and np.all(np.diff(g[:-1]) < -1e-3 * np.array(g[1:-1]))
+    assert len(tight.g_history) >= len(loose.g_history) and tight.g <= loose.g
 
 
 def test_mean_value_degenerate_ring_names_the_vertex():
@@ -206,14 +258,16 @@ def template_encoding():
     return V, anchors, enc
 
 
-def test_mean_value_template_unchanged_anchors(template_encoding):
+@pytest.mark.parametrize("params", [FAST, mv.RECOMMENDED], ids=["fast", "recommended"])
+def test_mean_value_template_unchanged_anchors(template_encoding, params):
     V, anchors, enc = template_encoding
-    res = mv.decode(enc, V[anchors], params=FAST)
+    res = mv.decode(enc, V[anchors], params=params)
     assert np.abs(res.vertices - V).max() <= 1e-9 * _size(V)
 
 
-def test_mean_value_template_similarity(template_encoding):
+@pytest.mark.parametrize("params", [FAST, mv.RECOMMENDED], ids=["fast", "recommended"])
+def test_mean_value_template_similarity(template_encoding, params):
     V, anchors, enc = template_encoding
     s, R, t = _random_similarity(7)
-    res = mv.decode(enc, s * V[anchors] @ R.T + t, params=FAST)
+    res = mv.decode(enc, s * V[anchors] @ R.T + t, params=params)
     assert np.abs(res.vertices - (s * V @ R.T + t)).max() <= 1e-6 * s * _size(V)

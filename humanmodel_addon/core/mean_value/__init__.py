@@ -22,7 +22,7 @@ from ..errors import HumanModelError
 from . import decoding, hierarchy, kernels, topology
 from .hierarchy import RingSet
 
-__all__ = ["MeanValueParams", "Encoding", "DecodeResult", "encode", "decode", "mesh_hash",
+__all__ = ["MeanValueParams", "RECOMMENDED", "Encoding", "DecodeResult", "encode", "decode", "mesh_hash",
            "save_encoding", "load_encoding", "ring_encoding_change"]
 
 #: Version of the cache layout; bump when the stored arrays change meaning.
@@ -48,8 +48,10 @@ class MeanValueParams:
     schedule : {"dissertation", "fast", "flat"}
         "dissertation": vertex splits, ``gn_iterations`` Gauss-Newton steps after
         every round, then ``gs_sweeps`` Gauss-Seidel sweeps on the full mesh.
-        "fast": vertex splits with no intermediate steps, then
-        ``final_gn_iterations`` Gauss-Newton steps on the full mesh.
+        "fast": vertex splits with no intermediate steps, then at most
+        ``final_gn_iterations`` Gauss-Newton steps on the full mesh (with
+        ``secant_memory`` > 0: Gauss-Newton-preconditioned L-BFGS steps, see
+        :func:`.decoding.gauss_newton`; :data:`RECOMMENDED` is the tuned set).
         "flat": no hierarchy; Gauss-Newton from the template's own coordinates
         (the non-hierarchical solve, "9 iterations to converge").
     gn_iterations : int
@@ -70,6 +72,13 @@ class MeanValueParams:
     refactor_steps : int
         With ``reuse_factorisation``, the first this many steps refactor H; the
         later ones reuse the last factors.
+    secant_memory : int
+        With ``direct``: number of secant pairs (step, gradient change) that
+        correct the Gauss-Newton Hessian, L-BFGS style; 0 gives plain
+        Gauss-Newton or chord steps.
+    rel_tol : float
+        Stop a Gauss-Newton run once a step lowers G by at most ``rel_tol`` * G
+        (0: run the full count unless the line search stalls).
     halvings : int
         Bisection steps of the line search.
     g_tol : float
@@ -90,6 +99,8 @@ class MeanValueParams:
     reuse_factorisation: bool = True
     refactor_steps: int = 1
     cg_tol: float = 1e-8
+    secant_memory: int = 0
+    rel_tol: float = 0.0
     halvings: int = 12
     g_tol: float = 1e-13
 
@@ -98,6 +109,17 @@ class MeanValueParams:
             raise HumanModelError(f"schedule {self.schedule!r} is unknown; expected 'dissertation', 'fast' or 'flat'")
         if not 0 < self.round_fraction <= 1:
             raise HumanModelError(f"round_fraction {self.round_fraction} must be in (0, 1]")
+        if self.secant_memory < 0 or self.rel_tol < 0:
+            raise HumanModelError(f"secant_memory {self.secant_memory} and rel_tol {self.rel_tol} "
+                                  "must be >= 0")
+
+
+#: The schedule this engine recommends (and ``make bench`` measures as "fast"): vertex
+#: splits, then up to 24 full-mesh steps: sparse LU of the Gauss-Newton Hessian at
+#: steps 1-2, L-BFGS corrections from the last 16 steps on top of it, stopping when a
+#: step gains less than 1e-10 of G.
+RECOMMENDED = MeanValueParams(schedule="fast", direct=True, final_gn_iterations=24, refactor_steps=2,
+                              secant_memory=16, rel_tol=1e-10)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -356,10 +378,13 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
     tol = (params.g_tol * size) ** 2
 
     def gauss_newton(obj, X, iterations, hist):
-        return decoding.gauss_newton(obj, X, iterations=iterations, cg_iterations=params.cg_iterations,
-                                     cg_tol=params.cg_tol, halvings=params.halvings, history=hist, tol=tol,
-                                     direct=params.direct, reuse_factorisation=params.reuse_factorisation,
-                                     refactor_steps=params.refactor_steps)
+        # The rings that no free vertex touches are constants of G once the anchors are set.
+        return decoding.gauss_newton(obj.restricted(X), X, iterations=iterations,
+                                     cg_iterations=params.cg_iterations, cg_tol=params.cg_tol,
+                                     halvings=params.halvings, history=hist, tol=tol, direct=params.direct,
+                                     reuse_factorisation=params.reuse_factorisation,
+                                     refactor_steps=params.refactor_steps, secant_memory=params.secant_memory,
+                                     rel_tol=params.rel_tol)
     if params.schedule == "flat":
         X = enc.vertices.copy()                      # the template's own coordinates as the first guess
         X[enc.anchor_indices] = A

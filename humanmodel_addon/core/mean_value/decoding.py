@@ -24,8 +24,11 @@ class Objective:
         Unknown vertices.
     """
 
-    def __init__(self, rs: RingSet, free: np.ndarray):
+    def __init__(self, rs: RingSet, free: np.ndarray, *, constant: float = 0.0):
         self.rs = rs
+        self.free = free
+        #: Part of G that no unknown touches (see :meth:`restricted`), added by :meth:`value`.
+        self.constant = float(constant)
         self.layout = kernels.ring_layout(rs.ptr)
         self.free_idx = np.nonzero(free)[0]
         col = np.full(free.size, -1, dtype=np.int64)
@@ -57,7 +60,24 @@ class Objective:
 
     def value(self, X: np.ndarray) -> float:
         r = self.residual(X)
-        return 0.5 * float(np.einsum("ij,ij->", r, r))
+        return self.constant + 0.5 * float(np.einsum("ij,ij->", r, r))
+
+    def restricted(self, X: np.ndarray) -> "Objective":
+        """The same G with only the residuals that depend on an unknown; the rest become a constant.
+
+        A residual r_i whose vertex and whole ring are fixed (anchors) does not
+        change while the free vertices move: its share of eq. 3.21 is evaluated
+        once at ``X`` and kept as :attr:`constant`. On the template (9.6k of
+        13.4k vertices anchored) this leaves a third of the rings, so every
+        evaluation and linearisation costs a third.
+        """
+        seg = self.layout[0]
+        live = self.free[self.rs.owners].copy()
+        np.logical_or.at(live, seg, self.free[self.rs.ring])
+        if live.all():
+            return self
+        dead = Objective(self.rs.subset(np.nonzero(~live)[0]), self.free, constant=self.constant)
+        return Objective(self.rs.subset(np.nonzero(live)[0]), self.free, constant=dead.value(X))
 
     def linearise(self, X: np.ndarray):
         """Residual and the sparse Jacobian dr/dV' = (I' - dF)[:, free] (eq. 3.23)."""
@@ -82,44 +102,90 @@ def line_search(obj: Objective, X, step, g0, *, halvings: int):
 
 def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_tol: float,
                  halvings: int, direct: bool = False, reuse_factorisation: bool = True,
-                 refactor_steps: int = 1, history: list | None = None, tol: float = 0.0):
+                 refactor_steps: int = 1, secant_memory: int = 0, rel_tol: float = 0.0,
+                 history: list | None = None, tol: float = 0.0):
     """Gauss-Newton iterations H delta = -J (eq. 3.24–3.25) with bisection line search.
 
     The linear system is solved by conjugate gradients (as in the dissertation),
     warm-started at zero and capped at ``cg_iterations``; ``direct=True`` uses a
-    sparse LU factorisation of H; with ``reuse_factorisation`` the first step's
-    factors of step ``refactor_steps`` serve the later steps too (chord steps),
-    otherwise H is refactored at every step (plain Gauss-Newton).
+    sparse LU factorisation of H; with ``reuse_factorisation`` the first
+    ``refactor_steps`` steps refactor H and the later ones reuse the last
+    factors (chord steps), otherwise H is refactored at every step (plain
+    Gauss-Newton).
+
+    With ``direct`` and ``secant_memory`` m > 0 the steps are limited-memory
+    BFGS steps whose initial inverse Hessian is the Gauss-Newton one (the LU
+    factors): the last m pairs (step, change of gradient) add the curvature
+    that J^T J leaves out (the residual times the second derivatives of F,
+    non-zero here because G does not reach 0). Plain Gauss-Newton then converges
+    only linearly; the secant pairs make the later steps much better than
+    chord steps at the cost of one linearisation and one LU solve each. Pairs
+    without positive curvature are skipped, so every direction is a descent
+    direction; when the line search finds no decrease along a secant
+    direction, the memory is dropped and the Gauss-Newton direction is tried.
+
+    Stops after ``iterations`` steps, when G <= ``tol``, when the line search
+    finds no decrease, or when a step lowers G by at most ``rel_tol`` * G.
+    G never increases: every accepted step lowers it.
     """
     g = obj.value(X)
     lu = None
+    pairs: list = []                    # (s, y, 1 / y.s), oldest first
+    prev = None                         # (X[free] before the last step, gradient there)
     for it in range(iterations):
         if g <= tol:
             break
         r, J = obj.linearise(X)
         grad = J.T @ r.ravel()
-        if direct and lu is not None and reuse_factorisation and it >= refactor_steps:
-            # Later steps reuse the first factorisation (a chord step): exact gradient,
-            # Hessian from the first linearisation; still a descent direction.
-            delta = lu.solve(-grad)
-        elif direct:
+        if direct and secant_memory > 0 and prev is not None:
+            s_k = (X[obj.free_idx] - prev[0]).ravel()
+            y_k = grad - prev[1]
+            sy = float(s_k @ y_k)
+            if sy > 1e-12 * np.linalg.norm(s_k) * np.linalg.norm(y_k):
+                pairs.append((s_k, y_k, 1.0 / sy))
+                del pairs[:-secant_memory]
+        if direct and (lu is None or not reuse_factorisation or it < refactor_steps):
             H = (J.T @ J).tocsc()
             # H is symmetric positive definite: symmetric mode, no pivoting off the diagonal.
             lu = spla.splu(H, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                            options=dict(SymmetricMode=True))
-            delta = lu.solve(-grad)
-        else:
-            H = (J.T @ J).tocsr()
-            diag = H.diagonal()
-            M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
-            delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)
-        X, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings)
-        if history is not None:
-            history.append(g_new)
+        while True:
+            if direct:
+                # Later chord steps reuse older factors: exact gradient, older Hessian;
+                # still a descent direction.
+                delta = _lbfgs_direction(grad, pairs, lu.solve)
+            else:
+                H = (J.T @ J).tocsr()
+                diag = H.diagonal()
+                M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
+                delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)
+            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings)
+            if alpha > 0.0 or not pairs:
+                break
+            pairs = []
         if alpha == 0.0:
             break
-        g = g_new
+        if history is not None:
+            history.append(g_new)
+        prev = (X[obj.free_idx], grad)
+        X, g_old, g = X_new, g, g_new
+        if g_old - g <= rel_tol * g:
+            break
     return X, g
+
+
+def _lbfgs_direction(grad, pairs, solve_h0):
+    """-H^-1 grad by the L-BFGS two-loop recursion with H0^-1 = ``solve_h0``; plain -H0^-1 grad without pairs."""
+    q = -grad
+    coef = []
+    for s_k, y_k, rho in reversed(pairs):
+        a = rho * float(s_k @ q)
+        q = q - a * y_k
+        coef.append(a)
+    z = solve_h0(q)
+    for (s_k, y_k, rho), a in zip(pairs, reversed(coef)):
+        z = z + (a - rho * float(y_k @ z)) * s_k
+    return z
 
 
 def colour_classes(rs: RingSet, free: np.ndarray, n_vertices: int, seed: int = 0) -> list[np.ndarray]:
