@@ -18,13 +18,21 @@ from benchmarks.common import PARTICIPANT_COUNT, PARTICIPANT_SEED, Section, md_t
 from humanmodel_addon.core import mean_value as mv
 from humanmodel_addon.core.mean_value import decoding
 
-#: Schedules compared. "fast" is the schedule this engine recommends; "dissertation"
-#: is §3.5.4 literally (GN x7 after every 3% of splits, 4 Gauss-Seidel sweeps);
-#: "flat" is the non-hierarchical Gauss-Newton from the template's coordinates.
-FAST = mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=4, refactor_steps=2)
+#: Schedules compared. "fast" is the schedule this engine recommends (mv.RECOMMENDED:
+#: splits, then up to 24 full-mesh steps, LU of the Gauss-Newton Hessian at steps 1-2 and
+#: L-BFGS corrections from the last 16 steps, stop when a step gains < 1e-10 of G);
+#: "dissertation" is §3.5.4 literally (GN x7 after every 3% of splits, 4 Gauss-Seidel
+#: sweeps); "flat" is the non-hierarchical Gauss-Newton from the template's coordinates,
+#: run as the dissertation's 9 iterations and to convergence.
+FAST = mv.RECOMMENDED
+#: The engine's previous recommendation (4 GN steps, LU at steps 1-2, chord steps 3-4).
+FAST_CHORD = mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=4, refactor_steps=2)
 FLAT = mv.MeanValueParams(schedule="flat", direct=True, reuse_factorisation=False, flat_iterations=9)
+#: Flat GN to convergence: until a step gains < 1e-12 of G or the line search finds no decrease (cap 40).
+FLAT_CONVERGED = mv.MeanValueParams(schedule="flat", direct=True, reuse_factorisation=False, flat_iterations=40,
+                                    rel_tol=1e-12)
 DISSERTATION = mv.MeanValueParams(schedule="dissertation")
-#: The literal schedule takes tens of seconds per participant: run it on this many.
+#: The literal schedule takes ~17 s per participant, flat GN to convergence 2-5 s: run them on this many.
 DISSERTATION_PARTICIPANTS = 3
 
 
@@ -148,20 +156,25 @@ def run(ctx) -> Section:
     per = []
     for k, (desc, A) in enumerate(people):
         fast, t_fast = timed(mv.decode, enc, A, params=FAST)
+        chord = mv.decode(enc, A, params=FAST_CHORD)
         flat, t_flat = timed(mv.decode, enc, A, params=FLAT)
         Xp, t_peer = timed(_peer_arap, V, tris, anchors, A)
         g_peer = G_full.value(Xp)
-        entry = {"participant": k, "targets": desc, "fast_s": t_fast, "fast_G": fast.g, "flat_s": t_flat,
+        entry = {"participant": k, "targets": desc, "fast_s": t_fast, "fast_G": fast.g,
+                 "fast_steps": len(fast.g_history), "fast_chord_G": chord.g, "flat_s": t_flat,
                  "flat_G": flat.g, "arap_s": t_peer, "arap_G": g_peer,
                  "fast_change": mv.ring_encoding_change(enc, fast.vertices),
                  "arap_change": mv.ring_encoding_change(enc, Xp)}
         if k < DISSERTATION_PARTICIPANTS:
+            conv, t_conv = timed(mv.decode, enc, A, params=FLAT_CONVERGED)
             dis, t_dis = timed(mv.decode, enc, A, params=DISSERTATION)
-            entry.update(dissertation_s=t_dis, dissertation_G=dis.g,
+            entry.update(flat_conv_s=t_conv, flat_conv_G=conv.g, flat_conv_steps=len(conv.g_history),
+                         dissertation_s=t_dis, dissertation_G=dis.g,
                          dissertation_phases={p: v for p, v in dis.timings.items()})
         per.append(entry)
-        table.append([k, desc, t_fast, fast.g, t_flat, flat.g, entry.get("dissertation_s", "-"),
-                      entry.get("dissertation_G", "-"), t_peer, g_peer,
+        table.append([k, desc, t_fast, entry["fast_steps"], fast.g, t_flat, flat.g, f"{fast.g / flat.g - 1:+.2e}",
+                      entry.get("flat_conv_s", "-"), entry.get("flat_conv_steps", "-"), entry.get("flat_conv_G", "-"),
+                      entry.get("dissertation_s", "-"), entry.get("dissertation_G", "-"), t_peer, g_peer,
                       entry["fast_change"]["angle_rms_deg"], entry["arap_change"]["angle_rms_deg"]])
     rows["participants"] = per
     fs = [p["fast_s"] for p in per]
@@ -171,11 +184,18 @@ def run(ctx) -> Section:
     rows["fast_G_le_dissertation_G"] = bool(all(p["fast_G"] <= p["dissertation_G"] for p in dis))
     rows["fast_G_le_flat_G_all"] = bool(all(p["fast_G"] <= p["flat_G"] * (1 + 1e-9) for p in per))
     rows["fast_over_flat_G_max"] = float(max(p["fast_G"] / p["flat_G"] for p in per))
+    rows["fast_chord_over_flat_G_max"] = float(max(p["fast_chord_G"] / p["flat_G"] for p in per))
+    rows["fast_over_flat_converged_G_max"] = float(max((p["fast_G"] / p["flat_conv_G"] for p in dis), default=np.nan))
     goal = [["encoding (s)", t_encode, "<= 5"],
             ["decode, fast schedule, median / max over 10 (s)", f"{np.median(fs):.3f} / {np.max(fs):.3f}", "<= 1"],
-            ["G(V') fast <= G(V') flat GN (within 1e-9 rel.) for all 10", str(rows["fast_G_le_flat_G_all"]), "True"],
-            ["max over 10 of G(V') fast / G(V') flat GN - 1", f"{rows['fast_over_flat_G_max'] - 1:.2e}",
+            ["G(V') fast <= G(V') flat GN, 9 iterations (within 1e-9 rel.) for all 10",
+             str(rows["fast_G_le_flat_G_all"]), "True"],
+            ["max over 10 of G(V') fast / G(V') flat GN 9 it. - 1", f"{rows['fast_over_flat_G_max'] - 1:.2e}",
              "<= 0 (rounding: ~1e-13)"],
+            [f"max over participants 0-{len(dis) - 1} of G(V') fast / G(V') flat GN to convergence - 1",
+             f"{rows['fast_over_flat_converged_G_max'] - 1:.2e}", "<= 0 (rounding: ~1e-13)"],
+            ["(previous fast: 4 GN steps, chord) max over 10 of G / G flat 9 it. - 1",
+             f"{rows['fast_chord_over_flat_G_max'] - 1:.2e}", "(for comparison)"],
             [f"G(V') fast <= G(V') dissertation schedule, participants 0-{len(dis) - 1}",
              str(rows["fast_G_le_dissertation_G"]), "True (required for a different schedule)"],
             ["unchanged anchors: max error / mesh size", rows["unchanged_max_err_rel"], "<= 1e-9"],
@@ -185,12 +205,16 @@ def run(ctx) -> Section:
           f"Cache {rows['cache_mb']:.1f} MB, loaded in {t_load:.3f} s.\n\n"
           f"Targets: {rows['targets']}.\n\n"
           + md_table(["measure", "measured", "goal"], goal)
-          + "\nSchedules: fast = splits then 4 Gauss-Newton steps (sparse LU at steps 1-2, steps 3-4 reuse it); flat = 9 Gauss-Newton "
-          "steps (sparse LU refactored every step) from the template's coordinates, no hierarchy; dissertation = GN x7 after every 3% of splits "
-          f"then 4 Gauss-Seidel sweeps (CG solves; run on the first {DISSERTATION_PARTICIPANTS} participants); ARAP = "
+          + "\nSchedules: fast = splits then at most 24 full-mesh steps: sparse LU of the Gauss-Newton Hessian at steps 1-2, "
+          "L-BFGS corrections from the last 16 steps on top of it, bisection line search, stop when a step gains < 1e-10 of G; "
+          "flat 9 = 9 Gauss-Newton steps (sparse LU refactored every step) from the template's coordinates, no hierarchy; "
+          "flat conv. = the same to convergence: until a step gains < 1e-12 of G or the line search finds no decrease, at "
+          f"most 40 steps (first {DISSERTATION_PARTICIPANTS} participants); dissertation = GN x7 after every 3% of splits "
+          f"then 4 Gauss-Seidel sweeps (CG solves; first {DISSERTATION_PARTICIPANTS} participants); ARAP = "
           "libigl 2.5.1 ARAP (default energy, 10 iterations) of the same anchors on the triangulated mesh. "
           "'angle change' = RMS change (degrees) of the angle between each edge and its vertex's "
           "projection-plane normal, measured by re-encoding the result.\n\n"
-          + md_table(["#", "targets", "fast s", "fast G", "flat s", "flat G", "diss. s", "diss. G", "ARAP s",
+          + md_table(["#", "targets", "fast s", "fast steps", "fast G", "flat 9 s", "flat 9 G", "fast/flat 9 - 1",
+                      "flat conv. s", "flat conv. steps", "flat conv. G", "diss. s", "diss. G", "ARAP s",
                       "ARAP G", "fast angle change", "ARAP angle change"], table))
     return Section("mean_value", rows, md)

@@ -88,22 +88,35 @@ class Objective:
         return X[rs.owners] - F, J
 
 
-def line_search(obj: Objective, X, step, g0, *, halvings: int):
-    """Bisection line search on alpha in {1, 1/2, ...}; returns (X, G, alpha), alpha 0 if none helps."""
-    for k in range(halvings + 1):
-        alpha = 0.5 ** k
+def line_search(obj: Objective, X, step, g0, *, halvings: int, slope: float | None = None):
+    """Backtracking line search on alpha starting at 1; returns (X, G, alpha), alpha 0 if none helps.
+
+    Accepts the first alpha that lowers G. Without ``slope`` alpha is halved
+    (bisection, alpha in {1, 1/2, ...}, ``halvings`` times). With ``slope`` =
+    dG/dalpha at 0 (negative), the next alpha is the minimiser of the parabola
+    through G(0), the slope and G(alpha), kept within [alpha/10, alpha/2], for
+    at most ``halvings`` cuts.
+    """
+    alpha = 1.0
+    for _ in range(halvings + 1):
         Xt = X.copy()
         Xt[obj.free_idx] += alpha * step
         gt = obj.value(Xt)
         if gt < g0:
             return Xt, gt, alpha
+        if slope is not None and slope < 0 and np.isfinite(gt):
+            curv = gt - g0 - slope * alpha
+            nxt = -slope * alpha * alpha / (2.0 * curv) if curv > 0 else 0.5 * alpha
+            alpha = min(max(nxt, 0.1 * alpha), 0.5 * alpha)
+        else:
+            alpha *= 0.5
     return X, g0, 0.0
 
 
 def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_tol: float,
                  halvings: int, direct: bool = False, reuse_factorisation: bool = True,
                  refactor_steps: int = 1, secant_memory: int = 0, rel_tol: float = 0.0,
-                 history: list | None = None, tol: float = 0.0):
+                 interpolate: bool = False, history: list | None = None, tol: float = 0.0):
     """Gauss-Newton iterations H delta = -J (eq. 3.24–3.25) with bisection line search.
 
     The linear system is solved by conjugate gradients (as in the dissertation),
@@ -159,7 +172,8 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
                 diag = H.diagonal()
                 M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
                 delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)
-            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings)
+            slope = float(grad @ delta) if interpolate else None
+            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings, slope=slope)
             if alpha > 0.0 or not pairs:
                 break
             pairs = []
