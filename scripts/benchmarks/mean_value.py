@@ -20,7 +20,7 @@ from humanmodel_addon.core.mean_value import decoding
 
 #: Schedules compared. "fast" is the schedule this engine recommends (mv.RECOMMENDED:
 #: splits, then up to 24 full-mesh steps, LU of the Gauss-Newton Hessian at steps 1-2 and
-#: L-BFGS corrections from the last 16 steps, stop when a step gains < 1e-10 of G);
+#: L-BFGS corrections from the last 16 steps, stop when a step gains < 1e-12 of G);
 #: "dissertation" is §3.5.4 literally (GN x7 after every 3% of splits, 4 Gauss-Seidel
 #: sweeps); "flat" is the non-hierarchical Gauss-Newton from the template's coordinates,
 #: run as the dissertation's 9 iterations and to convergence.
@@ -206,7 +206,7 @@ def run(ctx) -> Section:
           f"Targets: {rows['targets']}.\n\n"
           + md_table(["measure", "measured", "goal"], goal)
           + "\nSchedules: fast = splits then at most 24 full-mesh steps: sparse LU of the Gauss-Newton Hessian at steps 1-2, "
-          "L-BFGS corrections from the last 16 steps on top of it, bisection line search, stop when a step gains < 1e-10 of G; "
+          "L-BFGS corrections from the last 16 steps on top of it, bisection line search, stop when a step gains < 1e-12 of G; "
           "flat 9 = 9 Gauss-Newton steps (sparse LU refactored every step) from the template's coordinates, no hierarchy; "
           "flat conv. = the same to convergence: until a step gains < 1e-12 of G or the line search finds no decrease, at "
           f"most 40 steps (first {DISSERTATION_PARTICIPANTS} participants); dissertation = GN x7 after every 3% of splits "

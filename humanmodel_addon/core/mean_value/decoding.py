@@ -33,25 +33,30 @@ class Objective:
         self.free_idx = np.nonzero(free)[0]
         col = np.full(free.size, -1, dtype=np.int64)
         col[self.free_idx] = np.arange(self.free_idx.size)
-        seg = self.layout[0]
-        ent = np.nonzero(col[rs.ring] >= 0)[0]
-        self._ent = ent
-        tri = np.arange(3)
-        rows_b = (3 * seg[ent])[:, None, None] + tri[None, :, None] + 0 * tri[None, None, :]
-        cols_b = (3 * col[rs.ring[ent]])[:, None, None] + 0 * tri[None, :, None] + tri[None, None, :]
-        diag_rows = np.nonzero(col[rs.owners] >= 0)[0]
-        rows_d = (3 * diag_rows)[:, None] + tri
-        cols_d = (3 * col[rs.owners[diag_rows]])[:, None] + tri
-        rows = np.concatenate([rows_b.ravel(), rows_d.ravel()])
-        cols = np.concatenate([cols_b.ravel(), cols_d.ravel()])
-        self._n_diag = rows_d.size
+        self._col = col
         self._shape = (3 * rs.owners.size, 3 * self.free_idx.size)
-        # Fix the CSR pattern once; each iteration only refills the values.
-        order = np.lexsort((cols, rows))
-        self._order = order
-        self._indices = cols[order].astype(np.int32)
-        counts = np.bincount(rows, minlength=self._shape[0])
-        self._indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self._pattern = None
+
+    def _csr_pattern(self):
+        """The Jacobian's CSR pattern, fixed per objective and built on first use."""
+        if self._pattern is None:
+            rs, col = self.rs, self._col
+            seg = self.layout[0]
+            ent = np.nonzero(col[rs.ring] >= 0)[0]
+            tri = np.arange(3)
+            rows_b = (3 * seg[ent])[:, None, None] + tri[None, :, None] + 0 * tri[None, None, :]
+            cols_b = (3 * col[rs.ring[ent]])[:, None, None] + 0 * tri[None, :, None] + tri[None, None, :]
+            diag_rows = np.nonzero(col[rs.owners] >= 0)[0]
+            rows_d = (3 * diag_rows)[:, None] + tri
+            cols_d = (3 * col[rs.owners[diag_rows]])[:, None] + tri
+            rows = np.concatenate([rows_b.ravel(), rows_d.ravel()])
+            cols = np.concatenate([cols_b.ravel(), cols_d.ravel()])
+            order = np.lexsort((cols, rows))
+            counts = np.bincount(rows, minlength=self._shape[0])
+            indptr = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+            # ent: ring entries with a free neighbour; n_diag: unit entries of free owners
+            self._pattern = (ent, rows_d.size, order, cols[order].astype(np.int32), indptr)
+        return self._pattern
 
     def residual(self, X: np.ndarray) -> np.ndarray:
         """r_i = v_i - F_i(V) for every owner, (n, 3)."""
@@ -83,8 +88,9 @@ class Objective:
         """Residual and the sparse Jacobian dr/dV' = (I' - dF)[:, free] (eq. 3.23)."""
         rs = self.rs
         F, blocks = kernels.evaluate(X, rs.owners, rs.ptr, rs.ring, rs.w, rs.b, jacobian=True, layout=self.layout)
-        data = np.concatenate([-blocks[self._ent].ravel(), np.ones(self._n_diag)])[self._order]
-        J = sp.csr_matrix((data, self._indices, self._indptr), shape=self._shape)
+        ent, n_diag, order, indices, indptr = self._csr_pattern()
+        data = np.concatenate([-blocks[ent].ravel(), np.ones(n_diag)])[order]
+        J = sp.csr_matrix((data, indices, indptr), shape=self._shape)
         return X[rs.owners] - F, J
 
 

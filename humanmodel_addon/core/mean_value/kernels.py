@@ -216,15 +216,18 @@ def evaluate(X: np.ndarray, owners: np.ndarray, ptr: np.ndarray, ring: np.ndarra
     tk = P[succ] - P[pred]
     inv_a = (1.0 / a_len)[seg]
     grad_h = w[:, None] * (Q[seg] - b[:, None] * qh) - np.cross(R[seg], tk) * inv_a[:, None]
-    # dn/dv_k = N [t_k]_x / |a|   (derivative of eq. 3.9 normalised)
-    skew = np.zeros((tk.shape[0], 3, 3))
-    skew[:, 0, 1], skew[:, 0, 2] = -tk[:, 2], tk[:, 1]
-    skew[:, 1, 0], skew[:, 1, 2] = tk[:, 2], -tk[:, 0]
-    skew[:, 2, 0], skew[:, 2, 1] = -tk[:, 1], tk[:, 0]
-    Nn = np.eye(3)[None] - nn[:, :, None] * nn[:, None, :]
-    dn = np.einsum("eij,ejk->eik", Nn, skew) * inv_a[:, None, None]
-    blocks = dn * h[seg][:, None, None]
-    blocks += nn[:, :, None] * grad_h[:, None, :]
+    # dn/dv_k = N [t_k]_x / |a| (derivative of eq. 3.9 normalised), N = I - n n^T, and
+    # n^T [t]_x = (n x t)^T, so h dn/dv_k = (h/|a|) ([t_k]_x - n (n x t_k)^T): the block is
+    # (h/|a|) [t_k]_x + n (grad_h - (h/|a|) n x t_k)^T + w I, built without 3x3 products.
+    ha = h[seg] * inv_a
+    tks = tk * ha[:, None]
+    blocks = nn[:, :, None] * (grad_h - np.cross(nn, tks))[:, None, :]
+    blocks[:, 0, 1] -= tks[:, 2]
+    blocks[:, 0, 2] += tks[:, 1]
+    blocks[:, 1, 0] += tks[:, 2]
+    blocks[:, 1, 2] -= tks[:, 0]
+    blocks[:, 2, 0] -= tks[:, 1]
+    blocks[:, 2, 1] += tks[:, 0]
     blocks[:, 0, 0] += w
     blocks[:, 1, 1] += w
     blocks[:, 2, 2] += w
