@@ -36,6 +36,8 @@ PARAM_FIELDS = {
     "sigma_c": ("reshape.matching", "sigma_c"),
     "reshape_mode": ("reshape", "mode"),
     "repose": ("reshape", "repose"),
+    "contour_joints": ("reshape", "contour_joints"),
+    "limb_guide": ("reshape", "limb_guide"),
     "texture_size": ("", "texture_size"),
     "seed": ("", "seed"),
 }
@@ -79,6 +81,14 @@ class HumanModelParams(bpy.types.PropertyGroup):
                ("kraevoy", "One Path (Kraevoy)", "The baseline of Table 6.2")])
     repose: bpy.props.BoolProperty(name="Repose Limbs", default=_R.repose,
                                    description="Pose the template's limbs to the capture's joint angles first")
+    contour_joints: bpy.props.BoolProperty(
+        name="Ends From Outline", default=_R.contour_joints,
+        description="Place the head, hands and feet by their outline in the silhouette instead of by the "
+                    "skeleton's joints alone (the sensor's depth is kept)")
+    limb_guide: bpy.props.BoolProperty(
+        name="Limb Guide", default=_R.limb_guide,
+        description="Seek each limb anchor's contour point where the participant's joints put the limb "
+                    "(turned and stretched), not where the template's proportions put it")
     texture_size: bpy.props.IntProperty(name="Texture Size", default=_P.texture_size, min=64, max=8192)
     seed: bpy.props.IntProperty(name="Seed", default=_P.seed, min=0)
 

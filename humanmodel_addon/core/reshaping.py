@@ -36,6 +36,7 @@ import numpy as np
 from . import mean_value
 from .anchors import Anchors
 from .capture import NOT_TRACKED, Capture
+from .contour_joints import ContourJoints, ContourJointsParams, fit_contour_joints
 from .contour_matching import MatchingParams, anchor_targets_2d, match_path, match_spacing_path
 from .errors import HumanModelError
 from .mean_value.decoding import similarity_fit
@@ -43,7 +44,7 @@ from .mesh import vertex_normals
 from .raster import quads_to_triangles
 from .segmentation import Segmentation, SegmentationParams, pixel_scale, segment_contour
 from .skeleton import JOINT_NAMES
-from .template import Template, pose_transforms, skin
+from .template import Template, pose_transforms, shortest_arc_rotation, skin
 
 #: Joints that fix the placement (arms excluded: their angles vary around the A-pose).
 PLACEMENT_JOINTS = ("HipCenter", "Spine", "ShoulderCenter", "Head", "ShoulderLeft", "ShoulderRight",
@@ -100,7 +101,9 @@ class ReshapeParams:
     repose: bool = False
     head_scale_from_face: bool = True
     match_anchor_spacing: bool = True
-    limb_guide: bool = False
+    limb_guide: bool = True
+    contour_joints: bool = True
+    contour_fit: ContourJointsParams = ContourJointsParams()
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
     mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(
@@ -169,6 +172,7 @@ class ReshapeResult:
     decode: mean_value.DecodeResult
     timings: dict
     joints_cam: Optional[np.ndarray] = None
+    contour_joints: Optional[ContourJoints] = None
 
 
 def encoding_anchor_indices(anchors: Anchors) -> np.ndarray:
@@ -236,18 +240,6 @@ def place_template(template: Template, joints_cam: np.ndarray) -> Placement:
     return Placement(scale=float(s), rotation=r, translation=t)
 
 
-def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Shortest-arc rotation taking direction ``a`` to direction ``b``."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    v = np.cross(a, b)
-    c = float(a @ b)
-    if c < -1 + 1e-9:
-        raise HumanModelError("a limb points opposite to the template's; expected a pose near the initial pose")
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
-
-
 def repose_rotations(template: Template, joints_cam: np.ndarray, placement: Placement) -> dict:
     """Per limb bone, the rotation (template axes, about its head) giving the participant's limb directions."""
     rest = template.joint_positions()
@@ -259,7 +251,7 @@ def repose_rotations(template: Template, joints_cam: np.ndarray, placement: Plac
             continue
         parent = template.bone_names[template.bone_parents[template.bone_index(bone)]]
         parent_rot = world.get(parent, np.eye(3))
-        local = _align(parent_rot @ (rest[ib] - rest[ia]), target[ib] - target[ia])
+        local = shortest_arc_rotation(parent_rot @ (rest[ib] - rest[ia]), target[ib] - target[ia])
         rotations[bone] = parent_rot.T @ local @ parent_rot
         world[bone] = local @ parent_rot
     return rotations
@@ -269,9 +261,10 @@ def limb_guide_transforms(template: Template, joints_cam: np.ndarray, placement:
     """Bone transforms (template space) putting each limb bone's head on the participant's joint.
 
     Each limb bone (``REPOSE_BONES``) is turned to the participant's limb
-    direction and moved so its head lands on the participant's joint; its
-    children (forearm, hand, foot) follow and are moved onto their own joints
-    in turn, so limbs take the participant's lengths as well as angles. The
+    direction, stretched along its length to the participant's, and moved so
+    its head lands on the participant's joint; its children (forearm, hand,
+    foot) follow and are moved onto their own joints in turn, so limbs take
+    the participant's lengths as well as angles (the transforms are affine). The
     torso and head keep the placement. Untracked joints leave their bone as
     its parent moves it.
 
@@ -289,23 +282,32 @@ def limb_guide_transforms(template: Template, joints_cam: np.ndarray, placement:
                         ("foot_r", "AnkleRight")):
         head_joint[template.bone_index(part)] = JOINT_NAMES.index(joint)
     out = np.tile(np.eye(4), (n, 1, 1))
+    rots = np.tile(np.eye(3), (n, 1, 1))  # each bone's rotation, without its stretch
     from .template import _topological_order
 
     for b in _topological_order(template.bone_parents):
         p = template.bone_parents[b]
         parent = out[p] if p >= 0 else np.eye(4)
-        r = parent[:3, :3]
+        r = rots[p] if p >= 0 else np.eye(3)
         h_new = parent[:3, :3] @ heads[b] + parent[:3, 3]
         name = template.bone_names[b]
         j = head_joint.get(b)
         if j is not None and np.all(np.isfinite(target[j])):
             h_new = target[j]
+        lin = r
         if name in limb:
             ia, ib = limb[name]
             if np.all(np.isfinite(target[ia])) and np.all(np.isfinite(target[ib])):
-                r = _align(r @ (rest[ib] - rest[ia]), target[ib] - target[ia]) @ r
-        out[b, :3, :3] = r
-        out[b, :3, 3] = h_new - r @ heads[b]
+                src, dst = rest[ib] - rest[ia], target[ib] - target[ia]
+                r = shortest_arc_rotation(r @ src, dst) @ r
+                # stretch along the limb so its far end lands on the far joint too: the
+                # vertices about a knee or elbow then sit where both bones put them
+                a = src / np.linalg.norm(src)
+                k = np.linalg.norm(dst) / np.linalg.norm(src)
+                lin = r @ (np.eye(3) + (k - 1.0) * np.outer(a, a))
+        rots[b] = r
+        out[b, :3, :3] = lin
+        out[b, :3, 3] = h_new - lin @ heads[b]
     return out
 
 
@@ -345,7 +347,7 @@ def _head_similarity(template: Template, joints_cam: np.ndarray, placement: Plac
     neck_p, head_p = joints_cam[neck_i], joints_cam[head_i]
     if not (np.all(np.isfinite(neck_p)) and np.all(np.isfinite(head_p))):
         raise HumanModelError("placing the head needs the ShoulderCenter and Head joints; they are not tracked")
-    rot = _align(head_t - neck_t, head_p - neck_p)
+    rot = shortest_arc_rotation(head_t - neck_t, head_p - neck_p)
     scale = 1.0
     if params.head_scale_from_face and capture.face is not None:
         # the face tracker's scale is the head's size over the template's; the
@@ -388,30 +390,48 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         posed = skin(template, transforms)
     cam = placement.apply(posed)
     tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
-    guide = cam
-    if params.limb_guide:
-        # Only for finding correspondences: the template with its limbs stretched
-        # and turned onto the participant's joints, so a knee anchor is looked
-        # for near the participant's knee. Shape and targets stay the template's.
-        guide = placement.apply(skin(template, limb_guide_transforms(template, joints_cam, placement)))
-    normals_cam = vertex_normals(guide, tris)
+    placed_joints = placement.apply(_posed_joints(template, transforms))
+    # The head turns about the neck to the skeleton's neck→head direction (§5.2.1).
+    head_s, head_r, head_t = _head_similarity(template, joints_cam, placement, capture, params)
+    parts_cam = np.array(cam)
+    head_vids = anchors.end_sets["head"]
+    parts_cam[head_vids] = head_s * cam[head_vids] @ head_r.T + head_t
+    head_joints = [JOINT_NAMES.index("ShoulderCenter"), JOINT_NAMES.index("Head")]
+    placed_joints[head_joints] = head_s * placed_joints[head_joints] @ head_r.T + head_t
     timings["placement"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    xy_all = _project(guide, capture)
     jxy = _project(placement.apply(template.joint_positions()), capture)
-    if params.matching.proximity_unit == "shoulder":
-        unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
-    else:
-        unit = None  # the resampling interval, known once the contour is resampled
-    seg = None
     pj = _project(np.nan_to_num(joints_cam, nan=1.0), capture)
     pj[~np.all(np.isfinite(joints_cam), axis=1)] = np.nan
     joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
     depth = float(np.mean(joints_cam[[JOINT_NAMES.index("HipCenter"), JOINT_NAMES.index("ShoulderCenter")], 2]))
     scale = pixel_scale(depth, float(capture.calibration.color.fx), params=params.segmentation)
+    seg = None
     if params.mode == "segmented":
         seg = segment_contour(contour, joints_xy, scale=scale, params=params.segmentation)
+    timings["segmentation"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    fitted = None
+    guide_joints = joints_cam
+    if seg is not None and params.contour_joints:
+        fitted = fit_contour_joints(parts_cam, anchors.end_sets, placed_joints, joints_cam, seg,
+                                    capture.calibration.color, params=params.contour_fit)
+        guide_joints = fitted.joints_cam
+    guide = cam
+    if params.limb_guide:
+        # Only for finding correspondences: the template with its limbs stretched
+        # and turned onto the participant's joints, so a knee anchor is looked
+        # for near the participant's knee. Shape and targets stay the template's.
+        guide = placement.apply(skin(template, limb_guide_transforms(template, guide_joints, placement)))
+    normals_cam = vertex_normals(guide, tris)
+    xy_all = _project(guide, capture)
+    if params.matching.proximity_unit == "shoulder":
+        unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
+    else:
+        unit = None  # the resampling interval, known once the contour is resampled
+    if seg is not None:
         sets = anchors.edge_sets
         paths = [(seg.path_points(k), seg.normals[seg.paths[k]]) for k in range(len(sets))]
         interval = seg.interval
@@ -449,16 +469,16 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     for vids, txy in zip(sets, target_xy):
         targets_cam[vids] = _back_project(txy, guide[vids, 2], capture)
     for part, vids in anchors.end_sets.items():
-        if part == "head":
-            s, r, t = _head_similarity(template, joints_cam, placement, capture, params)
-            targets_cam[vids] = s * cam[vids] @ r.T + t
+        if fitted is not None and part in fitted.part_shifts:
+            targets_cam[vids] = parts_cam[vids] + fitted.part_shifts[part]   # placed by the outline
+        elif part == "head":
+            targets_cam[vids] = parts_cam[vids]
         else:
             j = JOINT_NAMES.index(END_PART_JOINTS[part])
-            moved = placement.apply(_posed_joints(template, transforms)[j:j + 1])[0]
             if not np.all(np.isfinite(joints_cam[j])):
                 raise HumanModelError(f"placing the {part.replace('_', ' ')} needs the {END_PART_JOINTS[part]} "
                                       "joint; it is not tracked")
-            targets_cam[vids] = cam[vids] + (joints_cam[j] - moved)
+            targets_cam[vids] = cam[vids] + (joints_cam[j] - placed_joints[j])
     targets = placement.inverse(targets_cam[idx])
     if transforms is not None:  # back to the rest pose through each anchor's own blended bone transform
         m = blended_transforms(template, transforms, idx)
@@ -470,7 +490,8 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     timings["decoding"] = time.perf_counter() - t0
     return ReshapeResult(vertices=result.vertices, placement=placement, posed_rest=posed, segmentation=seg,
                          anchor_sets=tuple(sets), anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
-                         anchor_targets=targets, decode=result, timings=timings, joints_cam=joints_cam)
+                         anchor_targets=targets, decode=result, timings=timings, joints_cam=joints_cam,
+                         contour_joints=fitted)
 
 
 def _posed_joints(template: Template, transforms: Optional[np.ndarray]) -> np.ndarray:

@@ -268,6 +268,24 @@ def pose_transforms(template: Template, local_rotations: dict, heads: np.ndarray
     return out
 
 
+def shortest_arc_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(3, 3) shortest-arc rotation taking direction ``a`` to direction ``b``.
+
+    Raises
+    ------
+    HumanModelError
+        When ``b`` points opposite to ``a`` (the rotation axis is undefined).
+    """
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v = np.cross(a, b)
+    c = float(a @ b)
+    if c < -1 + 1e-9:
+        raise HumanModelError("a limb points opposite to the template's; expected a pose near the initial pose")
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
 def _topological_order(parents: np.ndarray) -> list[int]:
     order, seen = [], set()
 

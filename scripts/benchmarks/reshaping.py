@@ -1,13 +1,14 @@
 """Benchmark section: the reshaped model against the truth (issue 8, dissertation §6.3.2, Table 6.2).
 
-Modes (see benchmarks/runs.py): ours, the Kraevoy baseline (no segmentation),
+Modes (see benchmarks/runs.py): ours as shipped, Xiong's §5.2 as printed (end
+parts by the skeleton, no limb guide), the Kraevoy baseline (no segmentation),
 ours on the true contour, and ours with reposing. Rows per participant:
 model-contour Diff (the model rendered in the capture camera, the 0.5 line of
 its coverage against the true contour; head, hands and feet left out as in
 §6.3), 3D distance from the model's vertices to the true posed mesh (mean and
 95th percentile, mm, end parts left out), matches more than two resampling
 intervals from the truth's corresponding contour point, and the time of
-placement + matching + targets + decoding.
+placement + segmentation + matching + targets + decoding.
 """
 from __future__ import annotations
 
@@ -19,9 +20,10 @@ from humanmodel_addon.core.simulator import as_reported_camera, rendering_calibr
 from benchmarks.population import participants
 from benchmarks.runs import prepared, results
 
-MODES = (("ours", "Xiong's (ours)"), ("kraevoy", "Kraevoy's"), ("truth", "Xiong's + RC"),
-         ("ours_repose", "ours + reposing"), ("ours_guide", "ours + limb guide"))
-DISSERTATION_DIFF = {"ours": 1.3515, "kraevoy": 1.6955, "truth": 1.0298}
+MODES = (("ours", "ours (outline ends, limb guide)"), ("xiong", "Xiong's (§5.2 as printed)"),
+         ("kraevoy", "Kraevoy's"), ("truth", "ours + RC"), ("ours_repose", "ours + reposing"))
+#: Table 6.2 (real data): Xiong's, Kraevoy's, Xiong's + RC.
+DISSERTATION_DIFF = {"xiong": 1.3515, "kraevoy": 1.6955, "truth": 1.0298}
 
 
 def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
@@ -78,7 +80,7 @@ def run(ctx) -> Section:
                 "p95_3d_mm": 1000 * float(np.percentile(d, 95)),
                 "wrong_matches": wrong, "evaluable_matches": evaluable,
                 "matches": int(sum(int(m.sum()) for m in res.reshape.matched)),
-                "seconds": float(t["placement"] + t["matching"] + t["targets"] + t["decoding"]),
+                "seconds": float(sum(t.values())),
                 "g": float(res.reshape.decode.g)})
             if mode == "ours":
                 cam0 = res.reshape.placement.apply(template.vertices)
@@ -93,14 +95,18 @@ def run(ctx) -> Section:
                for m, _ in MODES}
     failures = {m: [r["participant"] for r in rows[m] if "error" in r] for m, _ in MODES}
     ours_d = [r.get("diff_px", np.inf) for r in rows["ours"]]
+    xiong_d = [r.get("diff_px", np.inf) for r in rows["xiong"]]
     kr_d = [r.get("diff_px", np.inf) for r in rows["kraevoy"]]
     better_every = all(a < b for a, b in zip(ours_d, kr_d))
+    xiong_better_every = all(a < b for a, b in zip(xiong_d, kr_d))
     goals = [
         ("ours mean Diff <= 1.0 px", summary["ours"]["diff_px"] <= 1.0, summary["ours"]["diff_px"]),
         ("ours + true contour mean Diff <= 0.7 px", summary["truth"]["diff_px"] <= 0.7, summary["truth"]["diff_px"]),
         ("ours better than Kraevoy for every participant", better_every,
          sum(a < b for a, b in zip(ours_d, kr_d))),
-        ("placement + matching + decoding <= 1.5 s (mean)", summary["ours"]["seconds"] <= 1.5,
+        ("Xiong's as printed better than Kraevoy for every participant", xiong_better_every,
+         sum(a < b for a, b in zip(xiong_d, kr_d))),
+        ("placement + segmentation + matching + decoding <= 1.5 s (mean)", summary["ours"]["seconds"] <= 1.5,
          summary["ours"]["seconds"]),
     ]
     header = ["#"] + [label for _, label in MODES]
@@ -123,7 +129,7 @@ def run(ctx) -> Section:
           + f"\nThe placed template alone (no reshaping): mean {np.mean(placed_template):.1f} mm.\n\n"
           + "Matches more than 2 resampling intervals from the truth's corresponding contour point "
             "(wrong / evaluable: matched anchors whose vertex is on the true silhouette too):\n\n" + md_table(header, wm_table)
-          + "\nTime for placement + matching + targets + decoding, s (mean): "
+          + "\nTime for placement + segmentation + matching + targets + decoding, s (mean): "
           + ", ".join(f"{label} {summary[m]['seconds']:.3f}" for m, label in MODES) + "\n\n"
           + "Goals:\n\n" + "".join(f"- {name}: {value:.3f} — {'met' if ok else 'NOT met'}\n"
                                    for name, ok, value in goals)

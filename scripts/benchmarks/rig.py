@@ -6,9 +6,13 @@ vertices (``PipelineResult.bone_heads/tails``), its 20 Kinect joints
 (``Template.joint_positions``) are placed into the color camera by the
 reshaping's similarity (``result.reshape.placement``) and compared with the
 true joints (depth camera frame, brought to the color frame with the capture's
-calibration). Two readings:
+calibration). Readings:
 
-* ``rest``: the refit rig in its rest pose (the initial pose), placed;
+* ``rest``: the refit rig in its rest pose (the initial pose), placed, from
+  the pipeline as shipped;
+* ``rest, §5.2 as printed``: the same with the end parts moved by the
+  skeleton's joints and no limb guide (the dissertation's reshaping);
+* ``sensor skeleton``: the capture's own joints, for reference.
 (Without the ``repose`` option the reshaping already fits the participant's
 limb angles into the rest shape, so turning the refit rig to the skeleton
 again would count those angles twice; only the rest reading is measured.)
@@ -25,66 +29,83 @@ from benchmarks.common import Section, md_table
 from benchmarks.population import participants
 
 GOAL_M = 0.03
-#: Readings: the rest-pose rig of the default pipeline, and with the limb guide.
-READINGS = (("rest", "ours"), ("rest, limb guide", "ours_guide"))
+#: Readings: the shipped pipeline's rest-pose rig, and §5.2 as printed (end parts moved with the skeleton).
+READINGS = (("rest", "ours"), ("rest, §5.2 as printed", "xiong"))
+#: The input: the capture's skeleton (what a rig straight from the sensor would have).
+SENSOR = "sensor skeleton"
 
 
 def run(ctx) -> Section:
     from humanmodel_addon.blender import metrics
     from humanmodel_addon.core.skeleton import JOINT_NAMES
+    from benchmarks.runs import prepared as shared_prepared, results
 
     people = participants(ctx)
-    from benchmarks.runs import prepared as shared_prepared
-
-    prepared = shared_prepared(ctx)
-    template = prepared.template
-    rows, per_joint = [], {label: [] for label, _ in READINGS}
+    template = shared_prepared(ctx).template
+    labels = [label for label, _ in READINGS] + [SENSOR]
+    rows, errors = [], {label: [] for label in labels}
     failures = []
-    from benchmarks.runs import results
-
     runs = {label: results(ctx, mode) for label, mode in READINGS}
     for i, (capture, truth) in enumerate(people):
         true_j = metrics.truth_joints_camera(truth, capture)
         row = [i]
-        for label, _ in READINGS:
-            result = runs[label][i]
-            if isinstance(result, Exception):
+        for label in labels:
+            if label == SENSOR:
+                result = runs[READINGS[0][0]][i]
+                joints = None if isinstance(result, Exception) else result.reshape.joints_cam
+            else:
+                result = runs[label][i]
+                joints = None if isinstance(result, Exception) else metrics.rig_joints_camera(template, result)
+            if joints is None:
                 failures.append(f"participant {i} ({label}): {result}")
                 row += [np.nan] * 4
                 continue
-            d = metrics.rig_joints_camera(template, result) - true_j
+            d = joints - true_j
             err = np.linalg.norm(d, axis=1)
-            per_joint[label].append(err)
+            errors[label].append(err)
             row += [float(err.mean()), float(np.linalg.norm(d[:, :2], axis=1).mean()), float(np.abs(d[:, 2]).mean()),
                     float(np.mean(err <= GOAL_M))]
         rows.append(row)
     out = {"goal_m": GOAL_M, "participants": len(rows), "failures": failures}
-    md = ["Refit rig joints vs the simulator's true joints (color camera frame), "
-          f"{len(rows)} participants; goal: bone heads within {GOAL_M * 100:.0f} cm.\n\n"]
+    md = ["Refit rig joints vs the simulator's true joints (color camera frame, misregistration taken out), "
+          f"{len(rows)} participants; goal: bone heads within {GOAL_M * 100:.0f} cm. The sensor skeleton "
+          "(the capture's joints with the measured depth→color shift, 1-3 cm simulated noise) is the input "
+          "both readings start from.\n\n"]
     if rows:
-        arr = np.array(rows, dtype=float)
-        for k, (label, _) in enumerate(READINGS):
-            base = 1 + 4 * k
-            out[f"{label}_mean_m"] = float(np.nanmean(arr[:, base]))
-            out[f"{label}_xy_mean_m"] = float(np.nanmean(arr[:, base + 1]))
-            out[f"{label}_z_mean_m"] = float(np.nanmean(arr[:, base + 2]))
-            out[f"{label}_within_goal_fraction"] = float(np.nanmean(arr[:, base + 3]))
-            pj = np.array(per_joint[label])
-            out[f"{label}_per_joint_mean_m"] = {n: float(v) for n, v in zip(JOINT_NAMES, pj.mean(axis=0))}
-        md.append(md_table(["participant"] + [f"{label} {c}" for label, _ in READINGS
+        md.append(md_table(["participant"] + [f"{label} {c}" for label in labels
                                               for c in ("mean (m)", "xy (m)", "z (m)", "≤3cm")],
                            [[int(r[0]), *r[1:]] for r in rows]))
-        md.append("\n" + md_table(["reading", "mean (m)", "goal (m)", "meets goal"],
-                                  [[label, out[f"{label}_mean_m"], GOAL_M,
-                                    "yes" if out[f"{label}_mean_m"] <= GOAL_M else "no"]
-                                   for label, _ in READINGS]))
-        md.append("\n" + md_table(["joint"] + [f"{label} mean (m)" for label, _ in READINGS],
-                                  [[n] + [out[f"{label}_per_joint_mean_m"][n] for label, _ in READINGS]
+        summary = []
+        for label in labels:
+            e = np.array(errors[label])  # (participants, joints)
+            if e.size == 0:
+                continue
+            per_joint = e.mean(axis=0)
+            out[label] = {"mean_m": float(e.mean()), "within_goal_fraction": float(np.mean(e <= GOAL_M)),
+                          "max_m": float(e.max()), "worst_joint_mean_m": float(per_joint.max()),
+                          "worst_joint": JOINT_NAMES[int(per_joint.argmax())],
+                          "per_joint_mean_m": {n: float(v) for n, v in zip(JOINT_NAMES, per_joint)},
+                          "per_joint_max_m": {n: float(v) for n, v in zip(JOINT_NAMES, e.max(axis=0))}}
+            summary.append([label, out[label]["mean_m"], out[label]["within_goal_fraction"],
+                            f"{out[label]['worst_joint_mean_m']:.4f} ({out[label]['worst_joint']})",
+                            out[label]["max_m"]])
+        md.append("\n" + md_table(["reading", "mean (m)", "bone heads ≤ 3 cm", "worst joint, mean over "
+                                   "participants (m)", "worst single bone head (m)"], summary))
+        md.append("\n" + md_table(["joint"] + [f"{label} mean / max (m)" for label in labels],
+                                  [[n] + [f"{out[label]['per_joint_mean_m'][n]:.4f} / "
+                                          f"{out[label]['per_joint_max_m'][n]:.4f}" for label in labels if label in out]
                                    for n in JOINT_NAMES]))
-        worst = {label: max(out[f"{label}_per_joint_mean_m"].values()) for label, _ in READINGS}
-        out["worst_joint_mean_m"] = worst
-        md.append("\nWorst joint (mean over participants): " + ", ".join(
-            f"{label} {100 * v:.1f} cm" for label, v in worst.items()) + "\n")
+        ours = out.get(READINGS[0][0])
+        if ours:
+            goals = [("mean over joints and participants <= 3 cm", ours["mean_m"], ours["mean_m"] <= GOAL_M),
+                     ("every joint's mean over participants <= 3 cm", ours["worst_joint_mean_m"],
+                      ours["worst_joint_mean_m"] <= GOAL_M),
+                     ("every single bone head <= 3 cm", ours["max_m"], ours["max_m"] <= GOAL_M)]
+            out["goals"] = {name: bool(ok) for name, _, ok in goals}
+            md.append("\nGoals (rest reading):\n\n" + "".join(
+                f"- {name}: {value * 100:.2f} cm — {'met' if ok else 'NOT met'}\n" for name, value, ok in goals))
+            for name, value, ok in goals:
+                print(f"[rig] {name}: {value * 100:.2f} cm {'met' if ok else 'NOT met'}")
     for f in failures:
         md.append(f"\n- failed: {f}")
     return Section(name="rig", rows=out, markdown="".join(md))

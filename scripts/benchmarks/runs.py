@@ -5,11 +5,12 @@ ask for them here, so each participant is modelled once per mode.
 
 Modes
 -----
-``ours``         the full pipeline (silhouette, eight-path segmentation, matching, decoding)
-``kraevoy``      the same without segmentation: one path, all edge anchors (Table 6.2's baseline)
-``truth``        ours on the simulator's true contour ("Xiong's + RC")
+``ours``         the full pipeline as shipped (silhouette, eight-path segmentation, end parts placed by
+                 their outline, limb guide, matching, decoding)
+``xiong``        §5.2 as printed: end parts moved with the skeleton's joints, no limb guide
+``kraevoy``      Xiong's without segmentation: one path, all edge anchors (Table 6.2's baseline)
+``truth``        ours on the simulator's true contour ("+ RC")
 ``ours_repose``  ours with the template posed to the participant's limb angles first
-``ours_guide``   ours with the limb guide (correspondences sought with the limbs on the participant's joints)
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import time
 
 from benchmarks.population import participants
 
-MODES = ("ours", "kraevoy", "truth", "ours_repose", "ours_guide")
+MODES = ("ours", "xiong", "kraevoy", "truth", "ours_repose")
 
 
 def prepared(ctx):
@@ -37,12 +38,13 @@ def mode_params(mode: str):
     from humanmodel_addon.core import pipeline, reshaping
 
     base = pipeline.PipelineParams()
+    printed = dict(contour_joints=False, limb_guide=False)
+    if mode == "xiong":
+        return dataclasses.replace(base, reshape=reshaping.ReshapeParams(**printed))
     if mode == "kraevoy":
-        return dataclasses.replace(base, reshape=reshaping.ReshapeParams(mode="kraevoy"))
+        return dataclasses.replace(base, reshape=reshaping.ReshapeParams(mode="kraevoy", **printed))
     if mode == "ours_repose":
         return dataclasses.replace(base, reshape=reshaping.ReshapeParams(repose=True))
-    if mode == "ours_guide":
-        return dataclasses.replace(base, reshape=reshaping.ReshapeParams(limb_guide=True))
     return base
 
 

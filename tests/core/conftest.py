@@ -4,6 +4,16 @@ import sys
 
 import pytest
 
+import numpy as np
+
+from humanmodel_addon.core import pipeline
+from humanmodel_addon.core.anchors import silhouette_contour
+from humanmodel_addon.core.capture import TRACKED, Calibration, Capture, Intrinsics, Joints
+from humanmodel_addon.core.contour import contour_normals, refine_subpixel
+from humanmodel_addon.core.evaluation import model_coverage
+from humanmodel_addon.core.raster import quads_to_triangles
+from humanmodel_addon.core.skeleton import JOINT_NAMES
+
 BLENDER_MODULES = ("bpy", "bmesh", "mathutils", "gpu", "bpy_extras")
 
 
@@ -22,3 +32,31 @@ def _no_blender():
     yield
     sys.meta_path.remove(finder)
     sys.modules.update(saved)
+
+
+@pytest.fixture(scope="session")
+def prepared():
+    """The shipped template with its anchors and encoding (cached under .cache/encodings)."""
+    return pipeline.prepare_template(cache_dir=pipeline.SHIPPED_TEMPLATE.parents[1] / ".cache" / "encodings")
+
+
+@pytest.fixture(scope="session")
+def template_capture(prepared):
+    """A capture of the template itself, seen by the anchors' front camera (depth and color frames equal)."""
+    t, cam = prepared.template, prepared.anchors.camera
+    k = cam.matrix
+    intr = Intrinsics(fx=k[0, 0], fy=k[1, 1], cx=k[0, 2], cy=k[1, 2], width=cam.width, height=cam.height)
+    cal = Calibration(color=intr, depth=intr, rotation=np.eye(3), translation=np.zeros(3))
+    joints = Joints(positions=cam.to_camera(t.joint_positions()), states=np.full(len(JOINT_NAMES), TRACKED, np.int8))
+    color = np.zeros((cam.height, cam.width, 3), np.uint8)
+    depth = np.full((cam.height, cam.width), 2500, np.uint16)
+    capture = Capture(color=color, depth=depth, body_index=np.zeros((cam.height, cam.width), bool),
+                      joints=joints, calibration=cal, device="test")
+    jxy, _ = cam.project(t.joint_positions())
+    contour = silhouette_contour(t, t.vertices, cam, {n: jxy[i] for i, n in enumerate(JOINT_NAMES)})
+    # the traced pixel boundary lies about a pixel inside the silhouette; move it onto
+    # the coverage's 0.5 iso-line, as the silhouette stage does with the alpha matte
+    coverage = model_coverage(cam.to_camera(t.vertices), quads_to_triangles(t.face_vertex_counts, t.face_vertices),
+                              intr).astype(np.float32)
+    contour = refine_subpixel(contour, contour_normals(contour), coverage, level=0.5)
+    return capture, contour

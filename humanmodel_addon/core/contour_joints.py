@@ -1,0 +1,223 @@
+"""Joints fitted to the silhouette: end parts placed by the contour, limbs between them.
+
+Beyond the dissertation. §5.2.1 moves the head, hands and feet rigidly with
+the skeleton's joints, and the HMM keeps each limb's edge anchors about where
+the similarity placement puts them, so every joint of the refit rig inherits
+the sensor's joint noise (1-3 cm on a Kinect v1) and the template's
+proportions. The contour knows better where the ends are: the sole of each
+foot is the bottom of the foot's outline, a hand ends at its outline's tip,
+the head's top is the top of the outline. This module measures, for each end
+part, the image shift that puts the placed template's part on its stretch of
+the segmented contour, and turns the skeleton into one that agrees with the
+silhouette:
+
+- the wrist/hand, ankle/foot and neck/head joints move with their part's
+  shift (depth still from the sensor);
+- knees and elbows, which the silhouette cannot place along the limb, are a
+  blend of the sensor's joint and the template's proportion between the
+  refined hip and ankle (shoulder and wrist).
+
+Frames: the color camera frame (OpenCV axes, metres) and its pixels ``(x, y)``
+(origin top-left, y down).
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .errors import HumanModelError
+from .skeleton import JOINT_NAMES
+from .template import shortest_arc_rotation
+
+#: End part -> (the gap after which of the eight paths holds it, its tip direction).
+#: The contour runs head, left hand, left foot, right foot, right hand; the head
+#: is the gap after the last path (it wraps to the contour's start).
+PART_GAPS = {"hand_l": 0, "foot_l": 2, "foot_r": 4, "hand_r": 6, "head": 7}
+
+#: End part -> the joints that move with it.
+PART_JOINTS = {"hand_l": ("WristLeft", "HandLeft"), "hand_r": ("WristRight", "HandRight"),
+               "foot_l": ("AnkleLeft", "FootLeft"), "foot_r": ("AnkleRight", "FootRight"),
+               "head": ("ShoulderCenter", "Head")}
+
+#: Middle joint -> (proximal joint, distal joint) of a limb.
+LIMB_MIDDLES = {"KneeLeft": ("HipLeft", "AnkleLeft"), "KneeRight": ("HipRight", "AnkleRight"),
+                "ElbowLeft": ("ShoulderLeft", "WristLeft"), "ElbowRight": ("ShoulderRight", "WristRight")}
+
+
+@dataclasses.dataclass(frozen=True)
+class ContourJointsParams:
+    """Options of the contour fit.
+
+    Attributes
+    ----------
+    band_m : float
+        Depth of the band at a part's tip whose width gives its centre
+        (metres at the person's distance).
+    max_shift_m : float
+        A part whose outline disagrees with the placed template by more than
+        this (metres in the image plane) keeps the skeleton's joint: the
+        outline is then not that part (merged with the body, cut short).
+    middle_sensor_weight : float
+        Weight of the sensor's knee and elbow against the template's
+        proportion between the refined limb ends (0: proportion only,
+        1: the sensor's joint).
+    proximal_sensor_weight : float
+        Weight of the sensor's hips and shoulders against the placed
+        template's (which the similarity fitted to twelve joints at once, so
+        one joint's noise moves it less).
+    """
+
+    band_m: float = 0.04
+    max_shift_m: float = 0.15
+    middle_sensor_weight: float = 1.0
+    proximal_sensor_weight: float = 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class ContourJoints:
+    """The skeleton refitted to the silhouette.
+
+    Attributes
+    ----------
+    joints_cam : (20, 3) float64
+        Refined joints, color camera frame, metres (NaN where the input was).
+    part_shifts : dict of str to (3,) float64
+        Per end part, the translation (camera frame, metres) taking the placed
+        template's part onto its outline; x and y from the contour, z from
+        the sensor's joint. Parts the contour could not place are absent.
+    warnings : tuple of str
+        Parts left to the skeleton, and why.
+    """
+
+    joints_cam: np.ndarray
+    part_shifts: dict
+    warnings: tuple = ()
+
+
+def part_outlines(segmentation) -> dict:
+    """Per end part, the resampled contour points between its two paths: (n, 2) pixels (may be empty)."""
+    paths = segmentation.paths
+    m = len(segmentation.points)
+    out = {}
+    for part, k in PART_GAPS.items():
+        a = int(paths[k][-1])
+        b = int(paths[(k + 1) % len(paths)][0])
+        idx = np.arange(a + 1, b) if b > a else np.concatenate([np.arange(a + 1, m), np.arange(0, b)])
+        out[part] = segmentation.points[idx]
+    return out
+
+
+def _tip_frame(points: np.ndarray, direction: np.ndarray, band_px: float) -> tuple[float, float]:
+    """(extent along ``direction``, centre across it) of the points within ``band_px`` of their tip."""
+    d = direction / np.linalg.norm(direction)
+    e = np.array([-d[1], d[0]])
+    along = points @ d
+    tip = float(along.max())
+    near = along >= tip - band_px
+    across = points[near] @ e
+    return tip, 0.5 * float(across.min() + across.max())
+
+
+def _project(points: np.ndarray, k) -> np.ndarray:
+    return np.column_stack([k.fx * points[:, 0] / points[:, 2] + k.cx, k.fy * points[:, 1] / points[:, 2] + k.cy])
+
+
+def _tip_direction(part: str, outline: np.ndarray, segmentation) -> np.ndarray:
+    """Image direction the part points to: down for feet, up for the head, wrist cut → outline for hands."""
+    if part.startswith("foot"):
+        return np.array([0.0, 1.0])
+    if part == "head":
+        return np.array([0.0, -1.0])
+    k = PART_GAPS[part]
+    paths = segmentation.paths
+    cut = 0.5 * (segmentation.points[paths[k][-1]] + segmentation.points[paths[(k + 1) % len(paths)][0]])
+    d = outline.mean(axis=0) - cut
+    n = np.linalg.norm(d)
+    if n < 1e-9:
+        raise HumanModelError(f"the {part.replace('_', ' ')} outline has no direction")
+    return d / n
+
+
+def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_cam: np.ndarray,
+                       joints_cam: np.ndarray, segmentation, intrinsics, *,
+                       params: ContourJointsParams = ContourJointsParams()) -> ContourJoints:
+    """Refit the skeleton to the segmented contour.
+
+    Parameters
+    ----------
+    placed_cam : (V, 3) float64
+        The placed template's vertices, color camera frame, metres.
+    end_sets : dict of str to (m,) int64
+        The template's end parts (``Anchors.end_sets``: head, hand_l, hand_r,
+        foot_l, foot_r).
+    template_joints_cam : (20, 3) float64
+        The placed template's joints (``JOINT_NAMES`` order), camera frame.
+    joints_cam : (20, 3) float64
+        The sensor's joints, camera frame; NaN where untracked.
+    segmentation : Segmentation
+        The eight paths of the participant's contour.
+    intrinsics : Intrinsics
+        The color camera (``fx, fy, cx, cy``; the contour is in its pixels).
+    params : ContourJointsParams
+
+    Returns
+    -------
+    ContourJoints
+    """
+    joints = np.array(joints_cam, np.float64)
+    out = joints.copy()
+    tj = np.asarray(template_joints_cam, np.float64)
+    outlines = part_outlines(segmentation)
+    shifts, warnings = {}, []
+    for part, (root, tip) in PART_JOINTS.items():
+        ir, it = JOINT_NAMES.index(root), JOINT_NAMES.index(tip)
+        outline = outlines[part]
+        vids = end_sets.get(part)
+        if vids is None or len(vids) == 0:
+            continue
+        if len(outline) < 3:
+            warnings.append(f"the {part.replace('_', ' ')} is not on the contour; its joints stay the skeleton's")
+            continue
+        z = float(np.median(placed_cam[vids, 2]))
+        px_per_m = intrinsics.fx / z
+        band = params.band_m * px_per_m
+        try:
+            d = _tip_direction(part, outline, segmentation)
+        except HumanModelError as err:
+            warnings.append(f"{err}; its joints stay the skeleton's")
+            continue
+        part_xy = _project(placed_cam[vids], intrinsics)
+        c_tip, c_mid = _tip_frame(outline, d, band)
+        t_tip, t_mid = _tip_frame(part_xy, d, band)
+        e = np.array([-d[1], d[0]])
+        shift_px = (c_tip - t_tip) * d + (c_mid - t_mid) * e
+        if np.linalg.norm(shift_px) > params.max_shift_m * px_per_m:
+            warnings.append(f"the {part.replace('_', ' ')} outline is {np.linalg.norm(shift_px) / px_per_m:.2f} m "
+                            "from the placed template's; its joints stay the skeleton's")
+            continue
+        dz = joints[ir, 2] - tj[ir, 2] if np.isfinite(joints[ir, 2]) else 0.0
+        ref = tj[ir]
+        ref_xy = _project(ref[None], intrinsics)[0] + shift_px
+        z_new = ref[2] + dz
+        moved = np.array([(ref_xy[0] - intrinsics.cx) * z_new / intrinsics.fx,
+                          (ref_xy[1] - intrinsics.cy) * z_new / intrinsics.fy, z_new])
+        t = moved - ref
+        shifts[part] = t
+        out[ir] = tj[ir] + t
+        out[it] = tj[it] + t
+    for name in ("HipLeft", "HipRight", "ShoulderLeft", "ShoulderRight"):
+        i = JOINT_NAMES.index(name)
+        if np.all(np.isfinite(joints[i])):
+            out[i] = params.proximal_sensor_weight * joints[i] + (1 - params.proximal_sensor_weight) * tj[i]
+    w = params.middle_sensor_weight
+    for mid, (a, b) in LIMB_MIDDLES.items():
+        im, ia, ib = (JOINT_NAMES.index(n) for n in (mid, a, b))
+        if not (np.all(np.isfinite(out[ia])) and np.all(np.isfinite(out[ib]))):
+            continue
+        # the template's middle joint, carried by the similarity taking its limb ends onto the refined ones
+        src, dst = tj[ib] - tj[ia], out[ib] - out[ia]
+        rot = shortest_arc_rotation(src, dst)
+        prop = out[ia] + (np.linalg.norm(dst) / max(np.linalg.norm(src), 1e-9)) * rot @ (tj[im] - tj[ia])
+        out[im] = prop if not np.all(np.isfinite(joints[im])) else w * joints[im] + (1 - w) * prop
+    return ContourJoints(joints_cam=out, part_shifts=shifts, warnings=tuple(warnings))

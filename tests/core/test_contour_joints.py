@@ -1,0 +1,132 @@
+"""Joints fitted to the silhouette: the outline corrects the skeleton's hands, feet and head."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+from humanmodel_addon.core import pipeline, reshaping
+from humanmodel_addon.core.contour_joints import (LIMB_MIDDLES, PART_JOINTS, ContourJointsParams,
+                                                  fit_contour_joints, part_outlines)
+from humanmodel_addon.core.segmentation import segment_contour
+from humanmodel_addon.core.skeleton import JOINT_NAMES
+
+
+@pytest.fixture(scope="module")
+def scene(prepared, template_capture):
+    """The template seen by its own camera: placed joints, vertices and the segmented outline."""
+    capture, contour = template_capture
+    t = prepared.template
+    joints = capture.joints.positions
+    placed = prepared.anchors.camera.to_camera(t.vertices)
+    k = capture.calibration.color
+    jxy = np.column_stack([k.fx * joints[:, 0] / joints[:, 2] + k.cx, k.fy * joints[:, 1] / joints[:, 2] + k.cy])
+    seg = segment_contour(contour, {n: jxy[i] for i, n in enumerate(JOINT_NAMES)})
+    return placed, joints, seg, k
+
+
+def _fit(prepared, scene, sensor, **options):
+    placed, joints, seg, k = scene
+    return fit_contour_joints(placed, prepared.anchors.end_sets, joints, sensor, seg, k,
+                              params=ContourJointsParams(**options))
+
+
+def test_every_end_part_has_an_outline(scene):
+    _, _, seg, _ = scene
+    outlines = part_outlines(seg)
+    assert set(outlines) == set(PART_JOINTS)
+    assert all(len(v) >= 10 for v in outlines.values()), {p: len(v) for p, v in outlines.items()}
+
+
+def test_exact_sensor_joints_stay_put(prepared, scene):
+    placed, joints, seg, k = scene
+    fit = _fit(prepared, scene, joints)
+    px = 2.5 / k.fx
+    for part, shift in fit.part_shifts.items():
+        assert np.linalg.norm(shift) < 1.5 * px, (part, np.linalg.norm(shift) / px)
+    assert not fit.warnings
+
+
+def test_the_outline_corrects_displaced_hand_foot_and_head_joints(prepared, scene):
+    placed, joints, seg, k = scene
+    rng = np.random.default_rng(3)
+    sensor = joints.copy()
+    # the placed template stays where it is; the sensor's end joints are off by 3-5 cm
+    offsets = {}
+    for part, names in PART_JOINTS.items():
+        off = np.append(rng.uniform(0.03, 0.05, 2) * rng.choice([-1, 1], 2), 0.0)
+        offsets[part] = off
+        for n in names:
+            sensor[JOINT_NAMES.index(n)] += off
+    fit = _fit(prepared, scene, sensor)
+    px = 2.5 / k.fx
+    for part, names in PART_JOINTS.items():
+        for n in names:
+            i = JOINT_NAMES.index(n)
+            # back on the template's joint (the outline is the template's), not the sensor's
+            assert np.linalg.norm(fit.joints_cam[i, :2] - joints[i, :2]) < 1.5 * px, n
+            assert np.linalg.norm(sensor[i, :2] - joints[i, :2]) > 6 * px
+
+
+def test_depth_still_comes_from_the_sensor(prepared, scene):
+    placed, joints, seg, k = scene
+    sensor = joints.copy()
+    i = JOINT_NAMES.index("AnkleLeft")
+    sensor[i, 2] += 0.05
+    fit = _fit(prepared, scene, sensor)
+    assert fit.part_shifts["foot_l"][2] == pytest.approx(0.05)
+    assert fit.joints_cam[i, 2] == pytest.approx(joints[i, 2] + 0.05)
+
+
+def test_a_part_too_far_from_its_outline_keeps_the_sensor_joint(prepared, scene):
+    placed, joints, seg, k = scene
+    moved = placed.copy()
+    vids = prepared.anchors.end_sets["hand_l"]
+    moved[vids, 0] += 0.3  # the placed hand 30 cm away from the outline
+    fit = fit_contour_joints(moved, prepared.anchors.end_sets, joints, joints, seg, k)
+    assert "hand_l" not in fit.part_shifts
+    assert any("hand l" in w for w in fit.warnings)
+    i = JOINT_NAMES.index("WristLeft")
+    np.testing.assert_array_equal(fit.joints_cam[i], joints[i])
+
+
+def test_untracked_knee_follows_the_templates_proportion(prepared, scene):
+    placed, joints, seg, k = scene
+    sensor = joints.copy()
+    for mid in LIMB_MIDDLES:
+        sensor[JOINT_NAMES.index(mid)] = np.nan
+    fit = _fit(prepared, scene, sensor)
+    for mid in LIMB_MIDDLES:
+        i = JOINT_NAMES.index(mid)
+        # the limb's ends barely moved, so the proportional joint is the template's
+        assert np.linalg.norm(fit.joints_cam[i] - joints[i]) < 0.01, mid
+
+
+def test_untracked_joints_stay_untracked(prepared, scene):
+    placed, joints, seg, k = scene
+    sensor = joints.copy()
+    i = JOINT_NAMES.index("HipLeft")
+    sensor[i] = np.nan
+    fit = _fit(prepared, scene, sensor)
+    assert np.all(np.isnan(fit.joints_cam[i]))
+
+
+def test_reshaping_places_end_parts_by_the_outline(prepared, template_capture):
+    capture, contour = template_capture
+    off = dataclasses.replace(pipeline.PipelineParams(),
+                              reshape=reshaping.ReshapeParams(contour_joints=False))
+    wrong = capture.joints.positions.copy()
+    for n in PART_JOINTS["foot_r"]:
+        wrong[JOINT_NAMES.index(n), 1] += 0.04  # the sensor's right foot 4 cm low
+    bad = dataclasses.replace(capture, joints=dataclasses.replace(capture.joints, positions=wrong))
+    t = prepared.template
+    foot = prepared.anchors.end_sets["foot_r"]
+    with_fit = pipeline.run(bad, prepared, contour=contour, texture=False)
+    without = pipeline.run(bad, prepared, params=off, contour=contour, texture=False)
+    true_cam = prepared.anchors.camera.to_camera(t.vertices[foot])
+
+    def foot_error(result):  # in the camera, where the outline and the sensor disagree
+        return np.linalg.norm(result.reshape.placement.apply(result.vertices[foot]) - true_cam, axis=1).mean()
+
+    err_fit, err_off = foot_error(with_fit), foot_error(without)
+    assert err_off > 0.03 and err_fit < 0.01, (err_off, err_fit)
+    assert with_fit.reshape.contour_joints is not None and without.reshape.contour_joints is None
