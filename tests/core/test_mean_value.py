@@ -164,6 +164,8 @@ def test_mean_value_restricted_objective_has_the_same_value_and_gradient():
     assert live.value(Y) == pytest.approx(full.value(Y), rel=1e-12)
     (r_f, J_f), (r_l, J_l) = full.linearise(Y), live.linearise(Y)
     assert np.allclose(J_l.T @ r_l.ravel(), J_f.T @ r_f.ravel(), rtol=1e-10, atol=1e-14)
+    r_g, grad = live.gradient(Y)                                  # J^T r without assembling J
+    assert np.allclose(r_g, r_l) and np.allclose(grad, J_l.T @ r_l.ravel(), rtol=1e-12, atol=1e-15)
 
 
 def test_mean_value_secant_steps_never_raise_g_and_beat_chord_steps():

@@ -67,6 +67,25 @@ class Objective:
         r = self.residual(X)
         return self.constant + 0.5 * float(np.einsum("ij,ij->", r, r))
 
+    def gradient(self, X: np.ndarray):
+        """Residual (n, 3) and dG/dV' = J^T r over the free vertices, (3 * n_free,), without assembling J."""
+        rs = self.rs
+        F, blocks = kernels.evaluate(X, rs.owners, rs.ptr, rs.ring, rs.w, rs.b, jacobian=True, layout=self.layout)
+        r = X[rs.owners] - F
+        ent = self._csr_pattern()[0]
+        seg = self.layout[0]
+        n = self.free_idx.size
+        # eq. 3.22: r_i for each free owner, minus (dF_j/dv_i)^T r_j over the rings j holding v_i
+        contrib = -np.einsum("eji,ej->ei", blocks[ent], r[seg[ent]])
+        cols = self._col[rs.ring[ent]]
+        own = self._col[rs.owners]
+        has = own >= 0
+        grad = np.empty((n, 3))
+        for k in range(3):
+            grad[:, k] = (np.bincount(cols, weights=contrib[:, k], minlength=n)
+                          + np.bincount(own[has], weights=r[has, k], minlength=n))
+        return r, grad.ravel()
+
     def restricted(self, X: np.ndarray) -> "Objective":
         """The same G with only the residuals that depend on an unknown; the rest become a constant.
 
@@ -94,35 +113,26 @@ class Objective:
         return X[rs.owners] - F, J
 
 
-def line_search(obj: Objective, X, step, g0, *, halvings: int, slope: float | None = None):
-    """Backtracking line search on alpha starting at 1; returns (X, G, alpha), alpha 0 if none helps.
+def line_search(obj: Objective, X, step, g0, *, halvings: int):
+    """Bisection line search on alpha in {1, 1/2, ...}; returns (X, G, alpha), alpha 0 if none helps.
 
-    Accepts the first alpha that lowers G. Without ``slope`` alpha is halved
-    (bisection, alpha in {1, 1/2, ...}, ``halvings`` times). With ``slope`` =
-    dG/dalpha at 0 (negative), the next alpha is the minimiser of the parabola
-    through G(0), the slope and G(alpha), kept within [alpha/10, alpha/2], for
-    at most ``halvings`` cuts.
+    Accepts the first alpha that lowers G (``halvings`` halvings at most), so an
+    accepted step never raises G.
     """
-    alpha = 1.0
-    for _ in range(halvings + 1):
+    for k in range(halvings + 1):
+        alpha = 0.5 ** k
         Xt = X.copy()
         Xt[obj.free_idx] += alpha * step
         gt = obj.value(Xt)
         if gt < g0:
             return Xt, gt, alpha
-        if slope is not None and slope < 0 and np.isfinite(gt):
-            curv = gt - g0 - slope * alpha
-            nxt = -slope * alpha * alpha / (2.0 * curv) if curv > 0 else 0.5 * alpha
-            alpha = min(max(nxt, 0.1 * alpha), 0.5 * alpha)
-        else:
-            alpha *= 0.5
     return X, g0, 0.0
 
 
 def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_tol: float,
                  halvings: int, direct: bool = False, reuse_factorisation: bool = True,
                  refactor_steps: int = 1, secant_memory: int = 0, rel_tol: float = 0.0,
-                 interpolate: bool = False, history: list | None = None, tol: float = 0.0):
+                 history: list | None = None, tol: float = 0.0):
     """Gauss-Newton iterations H delta = -J (eq. 3.24–3.25) with bisection line search.
 
     The linear system is solved by conjugate gradients (as in the dissertation),
@@ -154,8 +164,12 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
     for it in range(iterations):
         if g <= tol:
             break
-        r, J = obj.linearise(X)
-        grad = J.T @ r.ravel()
+        refactor = direct and (lu is None or not reuse_factorisation or it < refactor_steps)
+        if refactor or not direct:
+            r, J = obj.linearise(X)
+            grad = J.T @ r.ravel()
+        else:
+            r, grad = obj.gradient(X)       # chord and secant steps need no new J
         if direct and secant_memory > 0 and prev is not None:
             s_k = (X[obj.free_idx] - prev[0]).ravel()
             y_k = grad - prev[1]
@@ -163,7 +177,7 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
             if sy > 1e-12 * np.linalg.norm(s_k) * np.linalg.norm(y_k):
                 pairs.append((s_k, y_k, 1.0 / sy))
                 del pairs[:-secant_memory]
-        if direct and (lu is None or not reuse_factorisation or it < refactor_steps):
+        if refactor:
             H = (J.T @ J).tocsc()
             # H is symmetric positive definite: symmetric mode, no pivoting off the diagonal.
             lu = spla.splu(H, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
@@ -178,8 +192,7 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
                 diag = H.diagonal()
                 M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
                 delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)
-            slope = float(grad @ delta) if interpolate else None
-            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings, slope=slope)
+            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings)
             if alpha > 0.0 or not pairs:
                 break
             pairs = []

@@ -51,14 +51,23 @@ def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", a, b)
 
 
-def plane_normals(P: np.ndarray, ptr: np.ndarray, seg: np.ndarray, succ: np.ndarray):
-    """Eq. 3.9–3.10: unnormalised Laplacian-mesh normal, its length and the ring scale."""
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (np.cross without its axis handling)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
+def plane_normals(P: np.ndarray, ptr: np.ndarray, seg: np.ndarray, succ: np.ndarray, *, scale: bool = True):
+    """Eq. 3.9–3.10: unnormalised Laplacian-mesh normal, its length and the ring scale (None without ``scale``)."""
     lens = np.diff(ptr)
     centre = _segsum(P, ptr) / lens[:, None]          # eq. 3.10
     Xc = P - centre[seg]
-    a = _segsum(np.cross(Xc[succ], Xc), ptr)          # eq. 3.9 numerator
-    a_len = np.linalg.norm(a, axis=1)
-    scale2 = _segsum(np.einsum("ij,ij->i", Xc, Xc), ptr) / lens
+    a = _segsum(_cross(Xc[succ], Xc), ptr)            # eq. 3.9 numerator
+    a_len = np.sqrt(_rowdot(a, a))
+    scale2 = _segsum(_rowdot(Xc, Xc), ptr) / lens if scale else None
     return a, a_len, scale2
 
 
@@ -198,13 +207,13 @@ def evaluate(X: np.ndarray, owners: np.ndarray, ptr: np.ndarray, ring: np.ndarra
     seg, succ, pred, _ = layout if layout is not None else ring_layout(ptr)
     P = X[ring]
     c = _segsum(w[:, None] * P, ptr)
-    a, a_len, _ = plane_normals(P, ptr, seg, succ)
+    a, a_len, _ = plane_normals(P, ptr, seg, succ, scale=False)
     n = a / a_len[:, None]
     nn = n[seg]
     e = c[seg] - P
     ne = _rowdot(nn, e)
     q = e - ne[:, None] * nn
-    s = np.linalg.norm(q, axis=1)
+    s = np.sqrt(_rowdot(q, q))
     wb = w * b
     h = _segsum(wb * s, ptr)
     F = c + h[:, None] * n                                               # eq. 3.19
@@ -215,13 +224,13 @@ def evaluate(X: np.ndarray, owners: np.ndarray, ptr: np.ndarray, ring: np.ndarra
     R = _segsum((wb * ne)[:, None] * qh, ptr)
     tk = P[succ] - P[pred]
     inv_a = (1.0 / a_len)[seg]
-    grad_h = w[:, None] * (Q[seg] - b[:, None] * qh) - np.cross(R[seg], tk) * inv_a[:, None]
+    grad_h = w[:, None] * (Q[seg] - b[:, None] * qh) - _cross(R[seg], tk) * inv_a[:, None]
     # dn/dv_k = N [t_k]_x / |a| (derivative of eq. 3.9 normalised), N = I - n n^T, and
     # n^T [t]_x = (n x t)^T, so h dn/dv_k = (h/|a|) ([t_k]_x - n (n x t_k)^T): the block is
     # (h/|a|) [t_k]_x + n (grad_h - (h/|a|) n x t_k)^T + w I, built without 3x3 products.
     ha = h[seg] * inv_a
     tks = tk * ha[:, None]
-    blocks = nn[:, :, None] * (grad_h - np.cross(nn, tks))[:, None, :]
+    blocks = nn[:, :, None] * (grad_h - _cross(nn, tks))[:, None, :]
     blocks[:, 0, 1] -= tks[:, 2]
     blocks[:, 0, 2] += tks[:, 1]
     blocks[:, 1, 0] += tks[:, 2]
