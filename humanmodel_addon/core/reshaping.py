@@ -90,11 +90,11 @@ class ReshapeParams:
         segmentation's 3-px points directly.
     matching, segmentation : the stages' parameters.
     mean_value : MeanValueParams
-        The decode schedule. Default "fast" (vertex splits, then a few
-        full-mesh Gauss-Newton steps): on the template with its ~9.5k end and
-        edge anchors it reaches a G(V') like the dissertation's schedule
-        (splits with 7 Gauss-Newton steps every 3% of vertices, then
-        Gauss-Seidel) in a fraction of the time; ``make bench`` shows both.
+        The decode schedule, ``mean_value.RECOMMENDED``: vertex splits, then
+        full-mesh Gauss-Newton steps with secant (L-BFGS) corrections until a
+        step gains less than 1e-12 of G; ``make bench`` shows it reaching a
+        G(V') no higher than the flat Gauss-Newton's and the dissertation's
+        schedule's, in a fraction of their time.
     """
 
     mode: str = "segmented"
@@ -106,8 +106,7 @@ class ReshapeParams:
     contour_fit: ContourJointsParams = ContourJointsParams()
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
-    mean_value: mean_value.MeanValueParams = mean_value.MeanValueParams(
-        schedule="fast", direct=True, final_gn_iterations=4, refactor_steps=2)
+    mean_value: mean_value.MeanValueParams = mean_value.RECOMMENDED
 
     def __post_init__(self):
         if self.mode not in ("segmented", "kraevoy"):
