@@ -9,14 +9,21 @@ Stages, each result kept for display:
    angles through its own skinning weights (``repose``), so arm and leg angles
    that differ from the A-pose do not become shape; the targets are brought
    back to the rest pose before decoding.
-2. *Matching*: the placed template's edge anchors, projected, matched to the
-   eight contour paths by the HMM of §3.4 (or, in the ``kraevoy`` baseline,
-   one path and all anchors, as for Table 6.2).
-3. *Anchor targets*: a matched edge anchor moves to its contour point in the
-   image plane at its own depth; end anchors move rigidly (head by a
+2. *End parts and limb guide* (beyond the dissertation): the head, hands
+   and feet are placed by their stretch of the segmented contour
+   (:mod:`.contour_joints`), which refits the skeleton's ends; the limbs of a
+   copy of the template are turned and stretched onto the refitted joints
+   (``limb_guide``) so correspondences are sought where the participant's
+   knees and elbows are.
+3. *Matching*: the placed (guided) template's edge anchors, projected,
+   matched to the eight contour paths by the HMM of §3.4 (or, in the
+   ``kraevoy`` baseline, one path and all anchors, as for Table 6.2).
+4. *Anchor targets*: a matched edge anchor moves to its contour point in the
+   image plane at its own depth; end anchors move rigidly (§5.2.1: head by a
    similarity from the neck and head joints, hands and feet by the
-   translation of the wrists and ankles), §5.2.1.
-4. *Decoding*: the mean-value engine (§3.5) from the targets, in the
+   translation of the wrists and ankles), then, with ``contour_joints``, by
+   the image shift that puts each on its outline (depth from the joints).
+5. *Decoding*: the mean-value engine (§3.5) from the targets, in the
    template's rest space; the result is the participant's shape in the
    template's object space, rest pose, same topology.
 
@@ -84,6 +91,14 @@ class ReshapeParams:
         longer legs than the template has knee anchors matched to thigh points,
         and the mesh slides along the limb. Used for the matching only; the
         decoded shape comes from the template's own encoding as before.
+    contour_joints : bool
+        Place the head, hands and feet by their outline and refit the
+        skeleton's ends to it (:func:`.contour_joints.fit_contour_joints`)
+        before the limb guide and the end anchors use them. Beyond the
+        dissertation: §5.2.1 moves them with the sensor's joints, whose noise
+        then becomes the rig's (``make bench``, rig section).
+    contour_fit : ContourJointsParams
+        Its options.
     match_anchor_spacing : bool
         Resample each contour path at its anchors' spacing before matching
         (see ``contour_matching.match_spacing_path``); False matches the

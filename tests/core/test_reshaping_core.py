@@ -71,6 +71,13 @@ def test_limb_guide_puts_the_limb_joints_on_the_participants(prepared):
         b = t.bone_index(bone)
         moved_head = tr[b, :3, :3] @ t.bone_heads[b] + tr[b, :3, 3]
         np.testing.assert_allclose(moved_head, joints[JOINT_NAMES.index(joint)], atol=1e-9)
+    # each limb bone is stretched to the participant's length: the template's far joint, carried by
+    # the upper bone's transform, lands on the participant's far joint (no gap or overlap at a knee)
+    rest = t.joint_positions()
+    for bone, far in (("upperarm_l", "ElbowLeft"), ("lowerarm_l", "WristLeft"), ("thigh_r", "KneeRight"),
+                      ("calf_r", "AnkleRight")):
+        b, j = t.bone_index(bone), JOINT_NAMES.index(far)
+        np.testing.assert_allclose(tr[b, :3, :3] @ rest[j] + tr[b, :3, 3], joints[j], atol=1e-9)
 
 
 def test_a_capture_without_skeleton_gets_an_estimated_one(prepared):
