@@ -38,6 +38,7 @@ PARAM_FIELDS = {
     "repose": ("reshape", "repose"),
     "contour_joints": ("reshape", "contour_joints"),
     "limb_guide": ("reshape", "limb_guide"),
+    "depth_joints": ("reshape", "depth_joints"),
     "texture_size": ("", "texture_size"),
     "seed": ("", "seed"),
 }
@@ -89,6 +90,10 @@ class HumanModelParams(bpy.types.PropertyGroup):
         name="Limb Guide", default=_R.limb_guide,
         description="Seek each limb anchor's contour point where the participant's joints put the limb "
                     "(turned and stretched), not where the template's proportions put it")
+    depth_joints: bpy.props.BoolProperty(
+        name="Joint Depth From Image", default=_R.depth_joints,
+        description="Re-measure the shoulders', knees' and ankles' depth on the depth image (needs the "
+                    "capture's body mask) instead of trusting the skeleton's")
     texture_size: bpy.props.IntProperty(name="Texture Size", default=_P.texture_size, min=64, max=8192)
     seed: bpy.props.IntProperty(name="Seed", default=_P.seed, min=0)
 

@@ -12,7 +12,7 @@ the segmented contour, and turns the skeleton into one that agrees with the
 silhouette:
 
 - the wrist/hand, ankle/foot and neck/head joints move with their part's
-  shift (depth still from the sensor);
+  shift (depth from the part's joints, ``PART_DEPTH_JOINTS``);
 - knees and elbows, which the silhouette cannot place along the limb, are a
   blend of the sensor's joint and the template's proportion between the
   refined hip and ankle (shoulder and wrist).
@@ -39,6 +39,11 @@ PART_GAPS = {"hand_l": 0, "foot_l": 2, "foot_r": 4, "hand_r": 6, "head": 7}
 PART_JOINTS = {"hand_l": ("WristLeft", "HandLeft"), "hand_r": ("WristRight", "HandRight"),
                "foot_l": ("AnkleLeft", "FootLeft"), "foot_r": ("AnkleRight", "FootRight"),
                "head": ("ShoulderCenter", "Head")}
+
+#: End part -> the joints whose depth (sensor's, or re-measured by ``depth_joints``) it takes, averaged:
+#: a hand's two joints are both noisy, so their mean; an ankle's depth is re-measured on the image.
+PART_DEPTH_JOINTS = {"hand_l": ("WristLeft", "HandLeft"), "hand_r": ("WristRight", "HandRight"),
+                     "foot_l": ("AnkleLeft",), "foot_r": ("AnkleRight",), "head": ("ShoulderCenter",)}
 
 #: Middle joint -> (proximal joint, distal joint) of a limb.
 LIMB_MIDDLES = {"KneeLeft": ("HipLeft", "AnkleLeft"), "KneeRight": ("HipRight", "AnkleRight"),
@@ -85,7 +90,8 @@ class ContourJoints:
     part_shifts : dict of str to (3,) float64
         Per end part, the translation (camera frame, metres) taking the placed
         template's part onto its outline; x and y from the contour, z from
-        the sensor's joint. Parts the contour could not place are absent.
+        the mean depth change of its ``PART_DEPTH_JOINTS``. Parts the contour
+        could not place are absent.
     warnings : tuple of str
         Parts left to the skeleton, and why.
     """
@@ -196,7 +202,9 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
             warnings.append(f"the {part.replace('_', ' ')} outline is {np.linalg.norm(shift_px) / px_per_m:.2f} m "
                             "from the placed template's; its joints stay the skeleton's")
             continue
-        dz = joints[ir, 2] - tj[ir, 2] if np.isfinite(joints[ir, 2]) else 0.0
+        depth_from = [JOINT_NAMES.index(n) for n in PART_DEPTH_JOINTS[part]]
+        dzs = joints[depth_from, 2] - tj[depth_from, 2]
+        dz = float(np.mean(dzs[np.isfinite(dzs)])) if np.isfinite(dzs).any() else 0.0
         ref = tj[ir]
         ref_xy = _project(ref[None], intrinsics)[0] + shift_px
         z_new = ref[2] + dz

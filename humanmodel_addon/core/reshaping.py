@@ -9,8 +9,10 @@ Stages, each result kept for display:
    angles through its own skinning weights (``repose``), so arm and leg angles
    that differ from the A-pose do not become shape; the targets are brought
    back to the rest pose before decoding.
-2. *End parts and limb guide* (beyond the dissertation): the head, hands
-   and feet are placed by their stretch of the segmented contour
+2. *End parts and limb guide* (beyond the dissertation): the shoulders',
+   knees' and ankles' depth is re-measured on the depth image
+   (:mod:`.depth_joints`); the head, hands and feet are placed by their
+   stretch of the segmented contour
    (:mod:`.contour_joints`), which refits the skeleton's ends; the limbs of a
    copy of the template are turned and stretched onto the refitted joints
    (``limb_guide``) so correspondences are sought where the participant's
@@ -44,6 +46,7 @@ from . import mean_value
 from .anchors import Anchors
 from .capture import NOT_TRACKED, Capture
 from .contour_joints import ContourJoints, ContourJointsParams, fit_contour_joints
+from .depth_joints import DepthJointsParams, joint_depth_offsets
 from .contour_matching import MatchingParams, anchor_targets_2d, match_path, match_spacing_path
 from .errors import HumanModelError
 from .mean_value.decoding import similarity_fit
@@ -99,6 +102,13 @@ class ReshapeParams:
         then becomes the rig's (``make bench``, rig section).
     contour_fit : ContourJointsParams
         Its options.
+    depth_joints : bool
+        Re-measure the shoulders', knees' and ankles' depth on the depth image
+        (:func:`.depth_joints.joint_depth_offsets`; needs the body index)
+        before the contour fit and the limb guide use them. Beyond the
+        dissertation.
+    depth_fit : DepthJointsParams
+        Its options.
     match_anchor_spacing : bool
         Resample each contour path at its anchors' spacing before matching
         (see ``contour_matching.match_spacing_path``); False matches the
@@ -119,6 +129,8 @@ class ReshapeParams:
     limb_guide: bool = True
     contour_joints: bool = True
     contour_fit: ContourJointsParams = ContourJointsParams()
+    depth_joints: bool = True
+    depth_fit: DepthJointsParams = DepthJointsParams()
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
     mean_value: mean_value.MeanValueParams = mean_value.RECOMMENDED
@@ -428,6 +440,12 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
 
     t0 = time.perf_counter()
     fitted = None
+    if params.depth_joints and capture.depth is not None:
+        # limb and hip joints re-measured on the depth image (see depth_joints)
+        joints_cam = joints_cam.copy()
+        for name, dz in joint_depth_offsets(capture, cam, placed_joints, params=params.depth_fit).items():
+            i = JOINT_NAMES.index(name)
+            joints_cam[i] = joints_cam[i] * (joints_cam[i, 2] + dz) / joints_cam[i, 2]  # along its ray
     guide_joints = joints_cam
     if seg is not None and params.contour_joints:
         fitted = fit_contour_joints(parts_cam, anchors.end_sets, placed_joints, joints_cam, seg,

@@ -5,9 +5,9 @@ ask for them here, so each participant is modelled once per mode.
 
 Modes
 -----
-``ours``         the full pipeline as shipped (silhouette, eight-path segmentation, end parts placed by
-                 their outline, limb guide, matching, decoding)
-``xiong``        §5.2 as printed: end parts moved with the skeleton's joints, no limb guide
+``ours``         the full pipeline as shipped (silhouette, eight-path segmentation, joint depths from the
+                 depth image, end parts placed by their outline, limb guide, matching, decoding)
+``xiong``        §5.2 as printed: end parts moved with the skeleton's joints, no limb guide, sensor depths
 ``kraevoy``      Xiong's without segmentation: one path, all edge anchors (Table 6.2's baseline)
 ``truth``        ours on the simulator's true contour ("+ RC")
 ``ours_repose``  ours with the template posed to the participant's limb angles first
@@ -38,7 +38,7 @@ def mode_params(mode: str):
     from humanmodel_addon.core import pipeline, reshaping
 
     base = pipeline.PipelineParams()
-    printed = dict(contour_joints=False, limb_guide=False)
+    printed = dict(contour_joints=False, limb_guide=False, depth_joints=False)
     if mode == "xiong":
         return dataclasses.replace(base, reshape=reshaping.ReshapeParams(**printed))
     if mode == "kraevoy":
