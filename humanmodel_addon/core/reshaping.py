@@ -183,7 +183,12 @@ class ReshapeResult:
     timings : dict of str to float
         Seconds per stage.
     joints_cam : (20, 3) float64
-        The skeleton as used: color camera frame, misregistration removed.
+        The sensor's skeleton: color camera frame, misregistration removed
+        (before the depth and outline refits, whose result is
+        ``contour_joints.joints_cam``).
+    contour_joints : ContourJoints or None
+        The skeleton refitted to the depth image and the outline (None when
+        ``contour_joints`` is off or in the ``kraevoy`` mode).
     """
 
     vertices: np.ndarray
@@ -440,15 +445,15 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
 
     t0 = time.perf_counter()
     fitted = None
+    measured = joints_cam.copy()
     if params.depth_joints and capture.depth is not None:
-        # limb and hip joints re-measured on the depth image (see depth_joints)
-        joints_cam = joints_cam.copy()
+        # shoulder, knee and ankle depths re-measured on the depth image (see depth_joints)
         for name, dz in joint_depth_offsets(capture, cam, placed_joints, params=params.depth_fit).items():
             i = JOINT_NAMES.index(name)
-            joints_cam[i] = joints_cam[i] * (joints_cam[i, 2] + dz) / joints_cam[i, 2]  # along its ray
-    guide_joints = joints_cam
+            measured[i] = measured[i] * (measured[i, 2] + dz) / measured[i, 2]  # along its ray
+    guide_joints = measured
     if seg is not None and params.contour_joints:
-        fitted = fit_contour_joints(parts_cam, anchors.end_sets, placed_joints, joints_cam, seg,
+        fitted = fit_contour_joints(parts_cam, anchors.end_sets, placed_joints, measured, seg,
                                     capture.calibration.color, params=params.contour_fit)
         guide_joints = fitted.joints_cam
     guide = cam
@@ -507,10 +512,10 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
             targets_cam[vids] = parts_cam[vids]
         else:
             j = JOINT_NAMES.index(END_PART_JOINTS[part])
-            if not np.all(np.isfinite(joints_cam[j])):
+            if not np.all(np.isfinite(measured[j])):
                 raise HumanModelError(f"placing the {part.replace('_', ' ')} needs the {END_PART_JOINTS[part]} "
                                       "joint; it is not tracked")
-            targets_cam[vids] = cam[vids] + (joints_cam[j] - placed_joints[j])
+            targets_cam[vids] = cam[vids] + (measured[j] - placed_joints[j])
     targets = placement.inverse(targets_cam[idx])
     if transforms is not None:  # back to the rest pose through each anchor's own blended bone transform
         m = blended_transforms(template, transforms, idx)

@@ -19,7 +19,7 @@ from humanmodel_addon.core import mean_value as mv
 from humanmodel_addon.core.mean_value import decoding
 
 #: Schedules compared. "fast" is the schedule this engine recommends (mv.RECOMMENDED:
-#: splits, then up to 24 full-mesh steps, LU of the Gauss-Newton Hessian at steps 1-2 and
+#: splits, then up to 32 full-mesh steps, LU of the Gauss-Newton Hessian at steps 1-2 and
 #: L-BFGS corrections from the last 16 steps, stop when a step gains < 1e-12 of G);
 #: "dissertation" is §3.5.4 literally (GN x7 after every 3% of splits, 4 Gauss-Seidel
 #: sweeps); "flat" is the non-hierarchical Gauss-Newton from the template's coordinates,
@@ -205,7 +205,7 @@ def run(ctx) -> Section:
           f"Cache {rows['cache_mb']:.1f} MB, loaded in {t_load:.3f} s.\n\n"
           f"Targets: {rows['targets']}.\n\n"
           + md_table(["measure", "measured", "goal"], goal)
-          + "\nSchedules: fast = splits then at most 24 full-mesh steps: sparse LU of the Gauss-Newton Hessian at steps 1-2, "
+          + f"\nSchedules: fast = splits then at most {FAST.final_gn_iterations} full-mesh steps: sparse LU of the Gauss-Newton Hessian at steps 1-2, "
           "L-BFGS corrections from the last 16 steps on top of it, bisection line search, stop when a step gains < 1e-12 of G; "
           "flat 9 = 9 Gauss-Newton steps (sparse LU refactored every step) from the template's coordinates, no hierarchy; "
           "flat conv. = the same to convergence: until a step gains < 1e-12 of G or the line search finds no decrease, at "
