@@ -3,9 +3,9 @@
 The issue's figure (bone heads within 3 cm, mean over the benchmark
 participants) is measured by ``scripts/benchmarks/rig.py``; this test only
 guards against gross regressions on one participant with a looser bound of
-6 cm mean (the sample measured 4.8 cm when this test was written: its
-placement fits noisy Kinect joints, and the arms' angles differ a little from
-the rest pose).
+6 cm mean (``make demo`` reports 4.2 cm for the sample: its simulated Kinect
+skeleton is noisier than most of the benchmark's, and the arms' angles differ
+a little from the rest pose).
 """
 import os
 import pathlib
