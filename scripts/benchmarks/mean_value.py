@@ -155,7 +155,7 @@ def run(ctx) -> Section:
     table = []
     per = []
     for k, (desc, A) in enumerate(people):
-        fast, t_fast = timed(mv.decode, enc, A, params=FAST)
+        fast, t_fast = timed(mv.decode, enc, A, params=FAST, repeat=3)
         chord = mv.decode(enc, A, params=FAST_CHORD)
         flat, t_flat = timed(mv.decode, enc, A, params=FLAT)
         Xp, t_peer = timed(_peer_arap, V, tris, anchors, A)
@@ -187,7 +187,7 @@ def run(ctx) -> Section:
     rows["fast_chord_over_flat_G_max"] = float(max(p["fast_chord_G"] / p["flat_G"] for p in per))
     rows["fast_over_flat_converged_G_max"] = float(max((p["fast_G"] / p["flat_conv_G"] for p in dis), default=np.nan))
     goal = [["encoding (s)", t_encode, "<= 5"],
-            ["decode, fast schedule, median / max over 10 (s)", f"{np.median(fs):.3f} / {np.max(fs):.3f}", "<= 1"],
+            ["decode, fast schedule, median / max over 10 (s; each the median of 3 runs)", f"{np.median(fs):.3f} / {np.max(fs):.3f}", "<= 1"],
             ["G(V') fast <= G(V') flat GN, 9 iterations (within 1e-9 rel.) for all 10",
              str(rows["fast_G_le_flat_G_all"]), "True"],
             ["max over 10 of G(V') fast / G(V') flat GN 9 it. - 1", f"{rows['fast_over_flat_G_max'] - 1:.2e}",
