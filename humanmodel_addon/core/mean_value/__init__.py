@@ -115,10 +115,10 @@ class MeanValueParams:
 
 
 #: The schedule this engine recommends (and ``make bench`` measures as "fast"): vertex
-#: splits, then up to 32 full-mesh steps: sparse LU of the Gauss-Newton Hessian at
+#: splits, then up to 24 full-mesh steps: sparse LU of the Gauss-Newton Hessian at
 #: steps 1-2, L-BFGS corrections from the last 16 steps on top of it, stopping when a
 #: step gains less than 1e-12 of G.
-RECOMMENDED = MeanValueParams(schedule="fast", direct=True, final_gn_iterations=32, refactor_steps=2,
+RECOMMENDED = MeanValueParams(schedule="fast", direct=True, final_gn_iterations=24, refactor_steps=2,
                               secant_memory=16, rel_tol=1e-12)
 
 
