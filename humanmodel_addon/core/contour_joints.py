@@ -13,9 +13,12 @@ silhouette:
 
 - the wrist/hand, ankle/foot and neck/head joints move with their part's
   shift (depth from the part's joints, ``PART_DEPTH_JOINTS``);
-- knees and elbows, which the silhouette cannot place along the limb, are a
-  blend of the sensor's joint and the template's proportion between the
-  refined hip and ankle (shoulder and wrist).
+- knees and elbows, which the silhouette cannot place along the limb, keep
+  the sensor's joint; an untracked one takes the template's proportion
+  between the refined hip and ankle (shoulder and wrist), and
+  ``middle_sensor_weight`` can blend the two (measured on the simulator, the
+  proportion alone was worse: that population's thighs are shorter than the
+  template's).
 
 Frames: the color camera frame (OpenCV axes, metres) and its pixels ``(x, y)``
 (origin top-left, y down).
@@ -160,7 +163,8 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
     template_joints_cam : (20, 3) float64
         The placed template's joints (``JOINT_NAMES`` order), camera frame.
     joints_cam : (20, 3) float64
-        The sensor's joints, camera frame; NaN where untracked.
+        The skeleton's joints (after any depth re-measurement), camera frame;
+        NaN where untracked.
     segmentation : Segmentation
         The eight paths of the participant's contour.
     intrinsics : Intrinsics
