@@ -187,6 +187,8 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
                      params=params.reshape, shift_line=shift_line)
     if result.segmentation is not None:
         warnings.extend(result.segmentation.warnings)
+    if result.contour_joints is not None:
+        warnings.extend(result.contour_joints.warnings)
     yield step(2, t0)
 
     t0 = time.perf_counter()
