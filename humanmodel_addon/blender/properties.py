@@ -89,7 +89,8 @@ class HumanModelParams(bpy.types.PropertyGroup):
     limb_guide: bpy.props.BoolProperty(
         name="Limb Guide", default=_R.limb_guide,
         description="Seek each limb anchor's contour point where the participant's joints put the limb "
-                    "(turned and stretched), not where the template's proportions put it")
+                    "(turned and stretched), not where the template's proportions put it; not used with "
+                    "Repose Limbs")
     depth_joints: bpy.props.BoolProperty(
         name="Joint Depth From Image", default=_R.depth_joints,
         description="Re-measure the shoulders', knees' and ankles' depth on the depth image (needs the "

@@ -94,6 +94,8 @@ class ReshapeParams:
         longer legs than the template has knee anchors matched to thigh points,
         and the mesh slides along the limb. Used for the matching only; the
         decoded shape comes from the template's own encoding as before.
+        Not applied with ``repose``, whose posed template already turns the
+        limbs (``make bench``: the guide on top of it made the Diff worse).
     contour_joints : bool
         Place the head, hands and feet by their outline and refit the
         skeleton's ends to it (:func:`.contour_joints.fit_contour_joints`)
@@ -457,7 +459,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
                                     capture.calibration.color, params=params.contour_fit)
         guide_joints = fitted.joints_cam
     guide = cam
-    if params.limb_guide:
+    if params.limb_guide and not params.repose:
         # Only for finding correspondences: the template with its limbs stretched
         # and turned onto the participant's joints, so a knee anchor is looked
         # for near the participant's knee. Shape and targets stay the template's.
