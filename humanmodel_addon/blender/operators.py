@@ -40,6 +40,13 @@ def _unexpected(op, context, what: str, err: Exception) -> set:
     return _fail(op, context, f"Unexpected error while {what}: {type(err).__name__}: {err} (see the console)")
 
 
+def _cancel(op, context, what: str, err: Exception) -> set:
+    """Cancel on any error while ``what``: a domain error's own message, else an unexpected one (logged)."""
+    if isinstance(err, HumanModelError):
+        return _fail(op, context, str(err))
+    return _unexpected(op, context, what, err)
+
+
 def _pipeline_poll(cls) -> bool:
     ready, why = dependencies.pipeline_ready()
     if not ready:
@@ -107,10 +114,8 @@ class HUMANMODEL_OT_add_template(bpy.types.Operator):
     def execute(self, context):
         try:
             body, rig = template_io.append_shipped_template(_active_layer_collection(context))
-        except HumanModelError as err:
-            return _fail(self, context, str(err))
-        except Exception as err:  # unexpected: keep the traceback in the log
-            return _unexpected(self, context, "adding the template", err)
+        except Exception as err:
+            return _cancel(self, context, "adding the template", err)
         for o in context.view_layer.objects:
             o.select_set(False)
         body.select_set(True)
@@ -138,10 +143,8 @@ class HUMANMODEL_OT_load_sample(bpy.types.Operator):
     def execute(self, context):
         try:
             capture, warnings = captures.load_any(captures.SAMPLE_CAPTURE)
-        except HumanModelError as err:
-            return _fail(self, context, str(err))
         except Exception as err:
-            return _unexpected(self, context, "loading the sample capture", err)
+            return _cancel(self, context, "loading the sample capture", err)
         _set_capture(context, capture, warnings, str(captures.SAMPLE_CAPTURE))
         for w in warnings:
             self.report({"WARNING"}, w)
@@ -243,12 +246,9 @@ class HUMANMODEL_OT_capture_live(bpy.types.Operator):
 
             self._source = devices.open_source(key)
             self._view = LiveView(self._source, load_template(), device=key)
-        except HumanModelError as err:
-            self._close()
-            return _fail(self, context, str(err))
         except Exception as err:
             self._close()
-            return _unexpected(self, context, "opening the device", err)
+            return _cancel(self, context, "opening the device", err)
         self._progress = ProgressReporter(context)
         self._timer = context.window_manager.event_timer_add(1 / 30, window=context.window)
         context.window_manager.modal_handler_add(self)
@@ -284,12 +284,9 @@ class HUMANMODEL_OT_capture_live(bpy.types.Operator):
             update = self._view.tick()
             if update is None:
                 return {"RUNNING_MODAL"}
-        except HumanModelError as err:
-            self._finish(context)
-            return _fail(self, context, str(err))
         except Exception as err:
             self._finish(context)
-            return _unexpected(self, context, "capturing", err)
+            return _cancel(self, context, "capturing", err)
         if not self._shown:
             from .live import LiveView
 
@@ -392,10 +389,8 @@ Nothing in the scene changes until the result is complete; Apply to Template wri
                     progress.update(p.fraction, f"{p.stage} done in {p.seconds:.2f} s; {p.message}")
             finally:
                 progress.end()
-        except HumanModelError as err:
-            return _fail(self, context, str(err))
         except Exception as err:
-            return _unexpected(self, context, "building the model", err)
+            return _cancel(self, context, "building the model", err)
         return self._complete(context, result)
 
     def invoke(self, context, event):
@@ -403,10 +398,8 @@ Nothing in the scene changes until the result is complete; Apply to Template wri
             return self.execute(context)
         try:
             why = self._start(context)
-        except HumanModelError as err:
-            return _fail(self, context, str(err))
         except Exception as err:
-            return _unexpected(self, context, "starting the build", err)
+            return _cancel(self, context, "starting the build", err)
         if why:
             return _fail(self, context, why)
         from ..core.pipeline import STAGES
@@ -440,12 +433,9 @@ Nothing in the scene changes until the result is complete; Apply to Template wri
             return {"PASS_THROUGH"}
         try:
             p, result = self._step()
-        except HumanModelError as err:
-            self._finish(context)
-            return _fail(self, context, str(err))
         except Exception as err:
             self._finish(context)
-            return _unexpected(self, context, "building the model", err)
+            return _cancel(self, context, "building the model", err)
         if result is not None:
             self._finish(context)
             return self._complete(context, result)
@@ -503,10 +493,8 @@ Weights, UVs, materials, modifiers and custom properties are kept; a shape key k
                                             "build again")
             warnings = model_io.apply_result(scene_template.body, scene_template.rig, scene_template, st.result,
                                              st.capture)
-        except HumanModelError as err:
-            return _fail(self, context, str(err))
         except Exception as err:
-            return _unexpected(self, context, "applying the result", err)
+            return _cancel(self, context, "applying the result", err)
         for w in warnings:
             self.report({"WARNING"}, w)
         context.scene.humanmodel.status = f"Applied to {scene_template.body.name}"
@@ -528,10 +516,8 @@ class HUMANMODEL_OT_reset(bpy.types.Operator):
         body = user_template.pick_body(context)
         try:
             model_io.reset_model(body, user_template.armature_of(body))
-        except HumanModelError as err:
-            return _fail(self, context, str(err))
         except Exception as err:
-            return _unexpected(self, context, "resetting the template", err)
+            return _cancel(self, context, "resetting the template", err)
         context.scene.humanmodel.status = f"{body.name} reset to the template"
         return {"FINISHED"}
 

@@ -96,3 +96,61 @@ def depth_points_to_color(points: np.ndarray, calibration) -> tuple[np.ndarray, 
     xy, _ = cv2.projectPoints(p.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), calibration.color.matrix(),
                               np.asarray(calibration.color.distortion, np.float64))
     return xy.reshape(-1, 2), p[:, 2]
+
+
+def project_points(points_cam: np.ndarray, matrix: np.ndarray, distortion=None) -> np.ndarray:
+    """Camera-frame points to pixels, with OpenCV's lens distortion when it is not zero.
+
+    Parameters
+    ----------
+    points_cam : (N, 3) float64
+        Metres, camera frame (OpenCV axes), in front of the camera.
+    matrix : (3, 3) float64
+        The camera matrix K.
+    distortion : (k,) float64, optional
+        OpenCV distortion coefficients; None or all zero for a pinhole.
+
+    Returns
+    -------
+    (N, 2) float64
+        Pixels ``(x, y)``, origin top-left, y down.
+    """
+    import cv2
+
+    p = np.asarray(points_cam, np.float64).reshape(-1, 3)
+    dist = np.zeros(5) if distortion is None else np.asarray(distortion, np.float64)
+    if np.any(dist != 0):
+        xy, _ = cv2.projectPoints(p.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), matrix, dist)
+        return xy.reshape(-1, 2)
+    z = p[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.column_stack([matrix[0, 0] * p[:, 0] / z + matrix[0, 2], matrix[1, 1] * p[:, 1] / z + matrix[1, 2]])
+
+
+def back_project(xy: np.ndarray, z: np.ndarray, matrix: np.ndarray, distortion=None) -> np.ndarray:
+    """Pixels at given camera depths to camera-frame points (undoing the lens distortion): the inverse
+    of :func:`project_points`.
+
+    Parameters
+    ----------
+    xy : (N, 2) float64
+        Pixels ``(x, y)``.
+    z : (N,) float64
+        Depths along the camera's z axis, metres.
+    matrix, distortion
+        As for :func:`project_points`.
+
+    Returns
+    -------
+    (N, 3) float64
+    """
+    import cv2
+
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    z = np.asarray(z, np.float64).reshape(-1)
+    dist = np.zeros(5) if distortion is None else np.asarray(distortion, np.float64)
+    if np.any(dist != 0):
+        norm = cv2.undistortPoints(xy.reshape(-1, 1, 2), matrix, dist).reshape(-1, 2)
+    else:
+        norm = np.column_stack([(xy[:, 0] - matrix[0, 2]) / matrix[0, 0], (xy[:, 1] - matrix[1, 2]) / matrix[1, 1]])
+    return np.column_stack([norm * z[:, None], z])

@@ -29,6 +29,7 @@ import dataclasses
 
 import numpy as np
 
+from .camera import back_project, project_points
 from .errors import HumanModelError
 from .skeleton import JOINT_NAMES
 from .template import shortest_arc_rotation
@@ -128,10 +129,6 @@ def _tip_frame(points: np.ndarray, direction: np.ndarray, band_px: float) -> tup
     return tip, 0.5 * float(across.min() + across.max())
 
 
-def _project(points: np.ndarray, k) -> np.ndarray:
-    return np.column_stack([k.fx * points[:, 0] / points[:, 2] + k.cx, k.fy * points[:, 1] / points[:, 2] + k.cy])
-
-
 def _tip_direction(part: str, outline: np.ndarray, segmentation) -> np.ndarray:
     """Image direction the part points to: down for feet, up for the head, wrist cut → outline for hands."""
     if part.startswith("foot"):
@@ -168,7 +165,7 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
     segmentation : Segmentation
         The eight paths of the participant's contour.
     intrinsics : Intrinsics
-        The color camera (``fx, fy, cx, cy``; the contour is in its pixels).
+        The color camera (the contour is in its pixels, lens distortion included).
     params : ContourJointsParams
 
     Returns
@@ -177,6 +174,7 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
     """
     joints = np.array(joints_cam, np.float64)
     out = joints.copy()
+    K = intrinsics.matrix()
     tj = np.asarray(template_joints_cam, np.float64)
     outlines = part_outlines(segmentation)
     shifts, warnings = {}, []
@@ -197,7 +195,7 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         except HumanModelError as err:
             warnings.append(f"{err}; its joints stay the skeleton's")
             continue
-        part_xy = _project(placed_cam[vids], intrinsics)
+        part_xy = project_points(placed_cam[vids], K, intrinsics.distortion)
         c_tip, c_mid = _tip_frame(outline, d, band)
         t_tip, t_mid = _tip_frame(part_xy, d, band)
         e = np.array([-d[1], d[0]])
@@ -210,10 +208,8 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         dzs = joints[depth_from, 2] - tj[depth_from, 2]
         dz = float(np.mean(dzs[np.isfinite(dzs)])) if np.isfinite(dzs).any() else 0.0
         ref = tj[ir]
-        ref_xy = _project(ref[None], intrinsics)[0] + shift_px
-        z_new = ref[2] + dz
-        moved = np.array([(ref_xy[0] - intrinsics.cx) * z_new / intrinsics.fx,
-                          (ref_xy[1] - intrinsics.cy) * z_new / intrinsics.fy, z_new])
+        ref_xy = project_points(ref[None], K, intrinsics.distortion) + shift_px
+        moved = back_project(ref_xy, [ref[2] + dz], K, intrinsics.distortion)[0]
         t = moved - ref
         shifts[part] = t
         out[ir] = tj[ir] + t

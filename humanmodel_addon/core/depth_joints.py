@@ -19,6 +19,7 @@ import dataclasses
 
 import numpy as np
 
+from .camera import project_points
 from .capture import NOT_TRACKED
 from .skeleton import JOINT_NAMES
 
@@ -76,6 +77,7 @@ def joint_depth_offsets(capture, placed_cam: np.ndarray, placed_joints_cam: np.n
     cal = capture.calibration
     R, t = np.asarray(cal.rotation, np.float64), np.asarray(cal.translation, np.float64)
     k = cal.depth
+    K = k.matrix()
     depth = capture.depth
     h, w = depth.shape
     if capture.depth is None or capture.body_index is None or not capture.body_index.any():
@@ -92,7 +94,7 @@ def joint_depth_offsets(capture, placed_cam: np.ndarray, placed_joints_cam: np.n
         p = joints[i]
         if tracked[i] == NOT_TRACKED or not np.all(np.isfinite(p)) or p[2] <= 0:
             continue
-        u, v = k.fx * p[0] / p[2] + k.cx, k.fy * p[1] / p[2] + k.cy
+        u, v = project_points(p[None], K, k.distortion)[0]
         r = max(1, int(round(params.window_m * k.fx / p[2])))
         u0, u1 = int(round(u)) - r, int(round(u)) + r + 1
         v0, v1 = int(round(v)) - r, int(round(v)) + r + 1

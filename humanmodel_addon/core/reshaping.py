@@ -39,11 +39,11 @@ import pathlib
 import time
 from typing import Optional
 
-import cv2
 import numpy as np
 
 from . import mean_value
 from .anchors import Anchors
+from .camera import back_project, project_points
 from .capture import NOT_TRACKED, Capture
 from .contour_joints import ContourJoints, ContourJointsParams, fit_contour_joints
 from .depth_joints import DepthJointsParams, joint_depth_offsets
@@ -357,17 +357,7 @@ def blended_transforms(template: Template, transforms: np.ndarray, vertex_ids: n
 
 def _project(points_cam: np.ndarray, capture: Capture) -> np.ndarray:
     k = capture.calibration.color
-    xy, _ = cv2.projectPoints(points_cam.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), k.matrix(),
-                              np.asarray(k.distortion, np.float64))
-    return xy.reshape(-1, 2)
-
-
-def _back_project(xy: np.ndarray, z: np.ndarray, capture: Capture) -> np.ndarray:
-    """Pixels at given camera depths to camera-space points (undistorting)."""
-    k = capture.calibration.color
-    norm = cv2.undistortPoints(xy.reshape(-1, 1, 2).astype(np.float64), k.matrix(),
-                               np.asarray(k.distortion, np.float64)).reshape(-1, 2)
-    return np.column_stack([norm * z[:, None], z])
+    return project_points(points_cam, k.matrix(), k.distortion)
 
 
 def _head_similarity(template: Template, joints_cam: np.ndarray, placement: Placement,
@@ -506,7 +496,8 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     t0 = time.perf_counter()
     targets_cam = np.array(cam)  # start from the placed template; anchors are overwritten below
     for vids, txy in zip(sets, target_xy):
-        targets_cam[vids] = _back_project(txy, guide[vids, 2], capture)
+        k = capture.calibration.color
+        targets_cam[vids] = back_project(txy, guide[vids, 2], k.matrix(), k.distortion)
     for part, vids in anchors.end_sets.items():
         if fitted is not None and part in fitted.part_shifts:
             targets_cam[vids] = parts_cam[vids] + fitted.part_shifts[part]   # placed by the outline

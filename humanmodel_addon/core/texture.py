@@ -79,6 +79,7 @@ import cv2
 import numpy as np
 from scipy import ndimage, sparse
 
+from .camera import project_points
 from .errors import HumanModelError
 from .mesh import vertex_normals
 from .raster import quads_to_triangles, rasterize
@@ -396,17 +397,6 @@ def _depth(parents, b: int) -> int:
 # --------------------------------------------------------------------------------------------------
 # camera helpers
 
-def _project(points_cam: np.ndarray, matrix: np.ndarray, distortion: np.ndarray) -> np.ndarray:
-    """(N, 3) camera points -> (N, 2) float64 pixels, with lens distortion when it is not zero."""
-    p = np.asarray(points_cam, np.float64)
-    if np.any(distortion != 0):
-        xy, _ = cv2.projectPoints(p.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), matrix, distortion)
-        return xy.reshape(-1, 2)
-    z = p[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.column_stack([matrix[0, 0] * p[:, 0] / z + matrix[0, 2], matrix[1, 1] * p[:, 1] / z + matrix[1, 2]])
-
-
 def _project32(x: np.ndarray, y: np.ndarray, z: np.ndarray, matrix: np.ndarray,
                distortion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Float32 projection of many camera points given as columns (the texels): pixel x, y (N,) float32.
@@ -414,7 +404,7 @@ def _project32(x: np.ndarray, y: np.ndarray, z: np.ndarray, matrix: np.ndarray,
     ``z`` is positive (texel points interpolate vertices in front of the camera).
     """
     if np.any(distortion != 0):
-        xy = _project(np.column_stack([x, y, z]), matrix, distortion).astype(np.float32)
+        xy = project_points(np.column_stack([x, y, z]), matrix, distortion).astype(np.float32)
         return xy[:, 0].copy(), xy[:, 1].copy()
     inv = np.float32(1.0) / z
     return (x * inv * np.float32(matrix[0, 0]) + np.float32(matrix[0, 2]),
@@ -614,7 +604,7 @@ def bake_texture(vertices_camera: np.ndarray, face_vertex_counts: np.ndarray, fa
     # ---- 1. projection: vertex pixels, the model's depth buffer, vertex visibility
     t0 = time.perf_counter()
     tris = quads_to_triangles(face_vertex_counts, verts)
-    xy = _project(cam, K, dist)
+    xy = project_points(cam, K, dist)
     raster = rasterize(xy, cam[:, 2], tris, width=W, height=H)
     zlook = _depth_lookup(raster.depth).ravel()
     normals = vertex_normals(cam, tris)

@@ -12,7 +12,9 @@ from humanmodel_addon.core.capture import TRACKED, Calibration, Capture, Intrins
 from humanmodel_addon.core.contour import contour_normals, refine_subpixel
 from humanmodel_addon.core.evaluation import model_coverage
 from humanmodel_addon.core.raster import quads_to_triangles
+from humanmodel_addon.core.pose import template_pose_ranges
 from humanmodel_addon.core.skeleton import JOINT_NAMES
+from humanmodel_addon.core.template import load_template
 
 BLENDER_MODULES = ("bpy", "bmesh", "mathutils", "gpu", "bpy_extras")
 
@@ -32,6 +34,18 @@ def _no_blender():
     yield
     sys.meta_path.remove(finder)
     sys.modules.update(saved)
+
+
+@pytest.fixture(scope="module")
+def template():
+    """The shipped template, loaded afresh for each test module."""
+    return load_template()
+
+
+@pytest.fixture(scope="module")
+def ranges(template):
+    """The template's initial-pose ranges (``pose.template_pose_ranges``)."""
+    return template_pose_ranges(template)
 
 
 @pytest.fixture(scope="session")

@@ -8,24 +8,13 @@ from humanmodel_addon.core.capture import TRACKED, Joints, load_capture, save_ca
 from humanmodel_addon.core.capture_session import (CaptureSession, Frame, SessionParams, SessionState,
                                                    overlay)
 from humanmodel_addon.core.errors import HumanModelError
-from humanmodel_addon.core.pose import swing_limbs, template_pose_ranges, upright_to_camera
+from humanmodel_addon.core.pose import swing_limbs, upright_to_camera
 from humanmodel_addon.core.skeleton import JOINT_NAMES
-from humanmodel_addon.core.template import load_template
 
 FPS = 30.0
 CAMERA = np.array([0.0, -2.5, 0.9])  # template frame
 #: Arrival latency of each stream (s): color fastest, then depth, then the skeleton (§6.1).
 LATENCY = {"color": 0.03, "depth": 0.07, "skeleton": 0.12}
-
-
-@pytest.fixture(scope="module")
-def template():
-    return load_template()
-
-
-@pytest.fixture(scope="module")
-def ranges(template):
-    return template_pose_ranges(template)
 
 
 def _joints_at(template, swings, offset_x=0.0):

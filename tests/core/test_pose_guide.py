@@ -5,14 +5,8 @@ import pytest
 from humanmodel_addon.core.capture import Intrinsics
 from humanmodel_addon.core.errors import HumanModelError
 from humanmodel_addon.core.pose_guide import GuideParams, guide_camera_points, guide_mask
-from humanmodel_addon.core.template import load_template
 
 KINECT = Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
-
-
-@pytest.fixture(scope="module")
-def template():
-    return load_template()
 
 
 def test_guide_fits_the_frame_and_stands_in_the_middle(template):

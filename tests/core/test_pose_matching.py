@@ -10,17 +10,6 @@ from humanmodel_addon.core.pose import (TRACKED_BONES, PoseParams, camera_to_upr
                                         match_pose, pose_ranges, swing_limbs, template_pose_ranges,
                                         upright_to_camera)
 from humanmodel_addon.core.skeleton import JOINT_NAMES
-from humanmodel_addon.core.template import load_template
-
-
-@pytest.fixture(scope="module")
-def template():
-    return load_template()
-
-
-@pytest.fixture(scope="module")
-def ranges(template):
-    return template_pose_ranges(template)
 
 
 def _in_camera(upright_joints, *, camera=(0.0, -2.5, 0.9), pitch_deg=0.0, noise=0.0, seed=0):

@@ -9,12 +9,6 @@ from humanmodel_addon.core.errors import HumanModelError
 from humanmodel_addon.core.segmentation import (
     PATH_NAMES, SegmentationParams, pixel_scale, require_enough_points, resample_closed, segment_contour)
 from humanmodel_addon.core.skeleton import JOINT_NAMES
-from humanmodel_addon.core.template import load_template
-
-
-@pytest.fixture(scope="module")
-def template():
-    return load_template()
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,6 @@ from humanmodel_addon.core.template import (
     evaluate_bone_rules, load_template, mesh_hash, pose_transforms, skin)
 
 
-@pytest.fixture(scope="module")
-def template():
-    return load_template()
-
-
 def test_contents(template):
     assert template.n_vertices == 13380
     assert len(template.bone_names) == 53

@@ -1,0 +1,26 @@
+"""Camera projection: the one place pixels come from camera points, and its inverse."""
+import cv2
+import numpy as np
+
+from humanmodel_addon.core.camera import back_project, intrinsics_matrix, project_points
+
+K = intrinsics_matrix(525.0, 524.0, 319.5, 239.5)
+
+
+def _points(seed=0, n=200):
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-0.8, 0.8, n), rng.uniform(-1.0, 1.0, n), rng.uniform(1.5, 4.0, n)])
+
+
+def test_pinhole_matches_opencv():
+    p = _points()
+    xy, _ = cv2.projectPoints(p.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), K, np.zeros(5))
+    np.testing.assert_allclose(project_points(p, K), xy.reshape(-1, 2), atol=1e-9)
+    np.testing.assert_allclose(project_points(p, K, np.zeros(5)), xy.reshape(-1, 2), atol=1e-9)
+
+
+def test_back_project_inverts_project_with_and_without_distortion():
+    p = _points(1)
+    for dist in (None, np.array([0.05, -0.02, 0.001, -0.001, 0.0])):
+        xy = project_points(p, K, dist)
+        np.testing.assert_allclose(back_project(xy, p[:, 2], K, dist), p, atol=1e-6)
