@@ -45,7 +45,7 @@ from . import mean_value
 from .anchors import Anchors
 from .camera import back_project, project_points
 from .capture import NOT_TRACKED, Capture
-from .contour_joints import ContourJoints, ContourJointsParams, fit_contour_joints
+from .contour_joints import PART_JOINTS, ContourJoints, ContourJointsParams, fit_contour_joints
 from .depth_joints import DepthJointsParams, joint_depth_offsets
 from .contour_matching import MatchingParams, anchor_targets_2d, match_path, match_spacing_path
 from .errors import HumanModelError
@@ -66,9 +66,9 @@ REPOSE_BONES = (("upperarm_l", "ShoulderLeft", "ElbowLeft"), ("lowerarm_l", "Elb
                 ("thigh_l", "HipLeft", "KneeLeft"), ("calf_l", "KneeLeft", "AnkleLeft"),
                 ("thigh_r", "HipRight", "KneeRight"), ("calf_r", "KneeRight", "AnkleRight"))
 
-#: End part -> the joint whose motion carries it (the head also turns about the neck).
-END_PART_JOINTS = {"hand_l": "WristLeft", "hand_r": "WristRight", "foot_l": "AnkleLeft",
-                   "foot_r": "AnkleRight", "head": "ShoulderCenter"}
+#: End part -> the joint whose motion carries it (the head also turns about the neck);
+#: the part's bone of the same name hangs from that joint.
+END_PART_JOINTS = {part: joints[0] for part, joints in PART_JOINTS.items()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -311,9 +311,9 @@ def limb_guide_transforms(template: Template, joints_cam: np.ndarray, placement:
     n = len(template.bone_names)
     limb = {bone: (JOINT_NAMES.index(a), JOINT_NAMES.index(b)) for bone, a, b in REPOSE_BONES}
     head_joint = {template.bone_index(bone): ia for bone, (ia, _) in limb.items()}
-    for part, joint in (("hand_l", "WristLeft"), ("hand_r", "WristRight"), ("foot_l", "AnkleLeft"),
-                        ("foot_r", "AnkleRight")):
-        head_joint[template.bone_index(part)] = JOINT_NAMES.index(joint)
+    for part, joint in END_PART_JOINTS.items():
+        if part != "head":
+            head_joint[template.bone_index(part)] = JOINT_NAMES.index(joint)
     out = np.tile(np.eye(4), (n, 1, 1))
     rots = np.tile(np.eye(3), (n, 1, 1))  # each bone's rotation, without its stretch
     from .template import _topological_order
@@ -424,7 +424,6 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     timings["placement"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    jxy = _project(placement.apply(template.joint_positions()), capture)
     pj = _project(np.nan_to_num(joints_cam, nan=1.0), capture)
     pj[~np.all(np.isfinite(joints_cam), axis=1)] = np.nan
     joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
@@ -457,6 +456,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     normals_cam = vertex_normals(guide, tris)
     xy_all = _project(guide, capture)
     if params.matching.proximity_unit == "shoulder":
+        jxy = _project(placed_joints, capture)
         unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
     else:
         unit = None  # the resampling interval, known once the contour is resampled
@@ -495,8 +495,8 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
 
     t0 = time.perf_counter()
     targets_cam = np.array(cam)  # start from the placed template; anchors are overwritten below
+    k = capture.calibration.color
     for vids, txy in zip(sets, target_xy):
-        k = capture.calibration.color
         targets_cam[vids] = back_project(txy, guide[vids, 2], k.matrix(), k.distortion)
     for part, vids in anchors.end_sets.items():
         if fitted is not None and part in fitted.part_shifts:
