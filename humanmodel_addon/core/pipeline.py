@@ -8,10 +8,12 @@ script, Blender's background mode).
 Stages (``STAGES``, one entry each; ARCHITECTURE.md has their inputs and
 outputs): capture (scaled to the work budget, its plausibility checked) →
 prepare (the template's anchors, encoding and UV layout, cached) → pose (the
-pose gate; a body mask and skeleton estimated where the capture has none) →
-silhouette (§5.2.2) → reshape (segmentation and matching §5.3,
-§3.4; decoding §3.5) → texture (§5.2, §6.3.3) → rig (bone ends recomputed
-from the template's rules over the new vertices).
+pose gate) → repair (a body mask and skeleton estimated where the capture has
+none) → silhouette (§5.2.2) → the reshaping (``reshaping.py``): segmentation
+(§5.3.1) → end parts → matching (§3.4) → targets → decoding (§3.5) → front
+surface → texture (§5.2, §6.3.3) → rig (bone ends recomputed from the
+template's rules over the new vertices). ``PipelineResult.timings`` has the
+seconds of each.
 """
 from __future__ import annotations
 
@@ -28,7 +30,8 @@ from .errors import HumanModelError
 from .measurements import derive_measures, measure_body, model_at_size
 from .plausibility import PlausibilityParams, check_capture
 from .pose import PoseParams, match_pose, template_pose_ranges
-from .reshaping import ReshapeParams, ReshapeResult, reshape, template_encoding
+from . import reshaping
+from .reshaping import ReshapeParams, ReshapeResult, template_encoding
 from .silhouette import Silhouette, SilhouetteParams, extract_silhouette, rough_silhouette
 from .texture import TextureResult, bake_side, make_texture, uv_layout
 from .template import SHIPPED_ANCHORS, SHIPPED_TEMPLATE, Template, evaluate_bone_rules, load_template
@@ -38,12 +41,21 @@ from .work_budget import WorkBudget, working_capture
 STAGES = (
     ("capture", "Checking the capture (its size and plausibility)"),
     ("prepare", "Preparing the template (anchors, encoding, UV layout)"),
-    ("pose", "Checking the pose (and estimating a body mask or skeleton the capture lacks)"),
+    ("pose", "Checking the pose"),
+    ("repair", "Completing the capture (a body mask or skeleton it lacks)"),
     ("silhouette", "Extracting the silhouette (trimap, matting, contour)"),
-    ("reshape", "Segmenting the contour, matching anchors, decoding the shape"),
+    ("segmentation", "Placing the template and segmenting the contour"),
+    ("end_parts", "Refitting the head, hands and feet to the depth image and the outline"),
+    ("matching", "Matching the template's anchors to the contour"),
+    ("targets", "Placing the anchor targets"),
+    ("decoding", "Decoding the shape (mean-value deformation)"),
+    ("front_surface", "Putting the body's front on the depth image"),
     ("texture", "Projecting and baking the texture"),
     ("rig", "Fitting the rig to the new body"),
 )
+
+#: The reshaping's stages (``reshaping.py``), whose seconds ``ReshapeResult.timings`` keeps.
+RESHAPE_STAGES = ("segmentation", "end_parts", "matching", "targets", "decoding", "front_surface")
 
 
 #: The color image size the template's UV layout is prepared for (Kinect v1's, the sample's), (H, W).
@@ -98,7 +110,7 @@ class PipelineResult:
     texture : TextureResult or None
         The texture stage's result, None if skipped.
     timings : dict of str to float
-        Seconds per stage.
+        Seconds per stage (``STAGES``' names, in order; they sum to the run's time).
     warnings : list of str
     capture : Capture or None
         The capture as the stages saw it: at its working resolution
@@ -210,13 +222,13 @@ def check_pose(capture: Capture, template: Template, *, params: PoseParams = Pos
 
 def checked_capture(capture: Capture, template: Template, *, params: PipelineParams = PipelineParams(),
                     contour_given: bool = False) -> tuple[Capture, list]:
-    """The pose stage: refuse a capture the template cannot model, complete one that lacks a part.
+    """The repair stage: complete a capture that lacks a body mask or a skeleton.
 
-    (The capture stage before it scaled the capture to the work budget and
-    checked its plausibility.) The pose gate (:func:`check_pose`); then a capture without a body
-    mask gets one from its depth image (:mod:`.person_mask`, not needed when a
-    contour is given), and one without a skeleton gets joints estimated from
-    its body mask and depth (:mod:`.skeleton_estimate`).
+    (The pose stage before it refused a person not in the template's pose,
+    :func:`check_pose`.) A capture without a body mask gets one from its depth
+    image (:mod:`.person_mask`, not needed when a contour is given), and one
+    without a skeleton gets joints estimated from its body mask and depth
+    (:mod:`.skeleton_estimate`).
 
     Returns
     -------
@@ -226,8 +238,6 @@ def checked_capture(capture: Capture, template: Template, *, params: PipelinePar
         What was estimated, in the user's words.
     """
     warnings = []
-    if params.pose_gate:
-        check_pose(capture, template, params=params.pose)
     if capture.body_index is None and capture.calibration is not None and not contour_given:
         # No body tracking (an open driver, a TUM or fakenect recording): find the person in the depth image.
         from .person_mask import with_estimated_body_mask
@@ -264,9 +274,10 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     timings: dict[str, float] = {}
     warnings: list[str] = []
     n = len(STAGES)
+    order = {name: i for i, (name, _) in enumerate(STAGES)}
 
-    def step(i: int, t0: float) -> Progress:
-        name = STAGES[i][0]
+    def step(name: str, t0: float) -> Progress:
+        i = order[name]
         timings[name] = time.perf_counter() - t0
         following = STAGES[i + 1][1] if i + 1 < n else "Done"
         return Progress(stage=name, fraction=(i + 1) / n, message=following, seconds=timings[name])
@@ -280,17 +291,23 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
         contour = rescale_pixels(np.asarray(contour, np.float64), given_size, capture.color.shape[1::-1])
     capture, notes = check_capture(capture, params.plausibility)
     warnings.extend(notes)
-    yield step(0, t0)
+    yield step("capture", t0)
 
     t0 = time.perf_counter()
     if callable(prepared):
         prepared = prepared()
-    yield step(1, t0)
+    yield step("prepare", t0)
+    template, anchors = prepared.template, prepared.anchors
 
     t0 = time.perf_counter()
-    capture, notes = checked_capture(capture, prepared.template, params=params, contour_given=contour is not None)
+    if params.pose_gate:
+        check_pose(capture, template, params=params.pose)
+    yield step("pose", t0)
+
+    t0 = time.perf_counter()
+    capture, notes = checked_capture(capture, template, params=params, contour_given=contour is not None)
     warnings.extend(notes)
-    yield step(2, t0)
+    yield step("repair", t0)
 
     t0 = time.perf_counter()
     silhouette = None
@@ -307,34 +324,59 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
             shift_line = rough_silhouette(capture, params=params.silhouette).shift_line
         except HumanModelError as err:
             warnings.append(f"the depth-to-color shift could not be measured ({err}); the skeleton is used as is")
-    yield step(3, t0)
+    yield step("silhouette", t0)
+
+    # the reshaping (§5.2, §3.4-3.5), one stage per step (reshaping.py's module docstring)
+    rp = params.reshape
+    t0 = time.perf_counter()
+    reshaping.check_encoding(anchors, prepared.encoding)
+    segmented = reshaping.segment(template, anchors, capture, contour, params=rp, shift_line=shift_line)
+    if segmented.segmentation is not None:
+        warnings.extend(segmented.segmentation.warnings)
+    yield step("segmentation", t0)
 
     t0 = time.perf_counter()
-    result = reshape(prepared.template, prepared.anchors, prepared.encoding, capture, contour,
-                     params=params.reshape, shift_line=shift_line, shape_space=prepared.shape_space)
-    if result.segmentation is not None:
-        warnings.extend(result.segmentation.warnings)
-    if result.contour_joints is not None:
-        warnings.extend(result.contour_joints.warnings)
-    yield step(4, t0)
+    end_parts = reshaping.refit_end_parts(anchors, capture, segmented, params=rp)
+    if end_parts.fitted is not None:
+        warnings.extend(end_parts.fitted.warnings)
+    yield step("end_parts", t0)
+
+    t0 = time.perf_counter()
+    matches = reshaping.match_anchors(template, anchors, capture, contour, segmented, end_parts.guide_joints,
+                                      params=rp)
+    yield step("matching", t0)
+
+    t0 = time.perf_counter()
+    targets = reshaping.place_anchor_targets(template, anchors, capture, segmented, end_parts, matches)
+    yield step("targets", t0)
+
+    t0 = time.perf_counter()
+    decoded = reshaping.decode_shape(prepared.encoding, targets, params=rp)
+    yield step("decoding", t0)
+
+    t0 = time.perf_counter()
+    front = reshaping.fit_front(template, anchors, capture, decoded.vertices, segmented, params=rp,
+                                shift_line=shift_line, shape_space=prepared.shape_space)
+    yield step("front_surface", t0)
+    result = reshaping.reshape_result(segmented, end_parts, matches, targets, decoded, front,
+                                      {name: timings[name] for name in RESHAPE_STAGES})
 
     t0 = time.perf_counter()
     tex = None
     if texture:
         # without a matte (a given contour), the contour itself keeps samples inside the person
-        tex = make_texture(prepared.template, result, capture, silhouette=silhouette, size=params.texture_size,
-                           repose=params.reshape.repose, contour=None if silhouette is not None else contour,
-                           cache_dir=prepared.cache_dir)
-    yield step(5, t0)
+        tex = make_texture(template, result, capture, silhouette=silhouette, size=params.texture_size,
+                           contour=None if silhouette is not None else contour, cache_dir=prepared.cache_dir)
+    yield step("texture", t0)
 
     t0 = time.perf_counter()
-    heads, tails = evaluate_bone_rules(prepared.template, result.vertices)
+    heads, tails = evaluate_bone_rules(template, result.vertices)
     measured = None
     if prepared.measures is not None:
-        sized = model_at_size(prepared.template, result.vertices, result.placement.scale,
+        sized = model_at_size(template, result.vertices, result.placement.scale,
                               feet=prepared.measures.foot_vertices)
         measured = measure_body(prepared.measures, sized.vertices)
-    yield step(6, t0)
+    yield step("rig", t0)
     return PipelineResult(vertices=result.vertices, bone_heads=heads, bone_tails=tails, silhouette=silhouette,
                           contour=np.asarray(contour), reshape=result, texture=tex, timings=timings,
                           warnings=warnings, capture=capture,

@@ -1,34 +1,40 @@
 """Reshaping the template to a participant (dissertation §5.2, §3.4–3.5).
 
-Stages, each result kept for display:
+Stages, each one step of ``pipeline.STAGES`` (the orchestrator calls the
+function named beside it, shows its progress and can cancel after it; plain
+data in and out), each result kept for display in :class:`ReshapeResult`
+(:func:`reshape_result`):
 
-1. *Placement*: a similarity (scale, rotation, translation) taking template
+1. *Placement and segmentation* (:func:`segment`): a similarity (scale, rotation, translation) taking template
    space to the color camera, fitted to the participant's skeleton (torso,
    head and leg joints: height, hip centre, facing). Optionally — beyond the
    dissertation — the template's rig is first posed to the participant's limb
    angles through its own skinning weights (``repose``), so arm and leg angles
    that differ from the A-pose do not become shape; the targets are brought
    back to the rest pose before decoding.
-2. *End parts and limb guide* (beyond the dissertation): the shoulders',
+   The contour is cut into eight body-part paths at the projected joints
+   (:mod:`.segmentation`, §5.3.1) and the head sized by its skull's outline.
+2. *End parts* (:func:`refit_end_parts`, beyond the dissertation): the shoulders',
    knees' and ankles' depth is re-measured on the depth image
    (:mod:`.depth_joints`); the head, hands and feet are placed by their
    stretch of the segmented contour
-   (:mod:`.contour_joints`), which refits the skeleton's ends; the limbs of a
-   copy of the template are turned and stretched onto the refitted joints
-   (``limb_guide``) so correspondences are sought where the participant's
-   knees and elbows are.
-3. *Matching*: the placed (guided) template's edge anchors, projected,
+   (:mod:`.contour_joints`), which refits the skeleton's ends.
+3. *Matching* (:func:`match_anchors`): the limbs of a copy of the template
+   are turned and stretched onto the refitted joints (``limb_guide``) so
+   correspondences are sought where the participant's knees and elbows are;
+   the placed (guided) template's edge anchors, projected,
    matched to the eight contour paths by the HMM of §3.4 (or, in the
    ``kraevoy`` baseline, one path and all anchors, as for Table 6.2).
-4. *Anchor targets*: a matched edge anchor moves to its contour point in the
+4. *Anchor targets* (:func:`place_anchor_targets`): a matched edge anchor moves to its contour point in the
    image plane at its own depth; end anchors move rigidly (§5.2.1: head by a
    similarity from the neck and head joints, hands and feet by the
    translation of the wrists and ankles), then, with ``contour_joints``, by
    the image shift that puts each on its outline (depth from the joints).
-5. *Decoding*: the mean-value engine (§3.5) from the targets, in the
+5. *Decoding* (:func:`decode_shape`): the mean-value engine (§3.5) from the targets, in the
    template's rest space; the result is the participant's shape in the
    template's object space, rest pose, same topology.
-6. *Front surface from depth* (beyond the dissertation, ``depth_surface``):
+6. *Front surface from depth* (:func:`fit_front`, beyond the dissertation,
+   ``depth_surface``, then ``body_prior``):
    the decoded model's sensor-facing vertices read the depth image and the
    model moves along the color camera's rays onto it
    (:mod:`.depth_surface`), which leaves its outline, hence the contour fit,
@@ -227,6 +233,10 @@ class ReshapeResult:
     decode : mean_value.DecodeResult
     timings : dict of str to float
         Seconds per stage.
+    reposed : bool
+        Whether the template was posed to the participant's limb angles before
+        matching (``ReshapeParams.repose``): then the model is posed the same
+        way to meet its capture (:func:`model_camera_vertices`).
     joints_cam : (20, 3) float64
         The sensor's skeleton: color camera frame, misregistration removed
         (before the depth and outline refits, whose result is
@@ -254,6 +264,7 @@ class ReshapeResult:
     anchor_targets: np.ndarray
     decode: mean_value.DecodeResult
     timings: dict
+    reposed: bool = False
     joints_cam: Optional[np.ndarray] = None
     contour_joints: Optional[ContourJoints] = None
     contour_vertices: Optional[np.ndarray] = None
@@ -469,10 +480,144 @@ def _head_outline_scale(seg: Segmentation, head_cam: np.ndarray, capture: Captur
     return float(np.clip(np.ptp(skull[:, 0]) / w_template, 0.8, 1.25))
 
 
-def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding, capture: Capture,
-            contour: np.ndarray, *, params: ReshapeParams = ReshapeParams(),
-            shift_line: tuple | None = None, shape_space: ShapeSpace | None = None) -> ReshapeResult:
-    """Reshape the template to the participant of ``capture`` whose outline is ``contour``.
+# ----------------------------------------------------------------------------------------------------------------
+# The reshaping's stages, each one step of ``pipeline.STAGES`` (the orchestrator calls them in this order, with
+# progress and a cancel point after each): segmentation -> end parts -> matching -> targets -> decoding ->
+# front surface. Each takes and returns plain data (arrays and the small frozen dataclasses below).
+
+
+@dataclasses.dataclass(frozen=True)
+class Segmented:
+    """The segmentation stage's result: the template placed on the skeleton, the contour cut into paths.
+
+    Attributes
+    ----------
+    joints_cam : (20, 3) float64
+        The sensor's skeleton, color camera frame, misregistration removed;
+        untracked joints NaN (:func:`color_frame_joints`).
+    placement : Placement
+    transforms : (B, 4, 4) float64 or None
+        The bone transforms posing the template to the participant's limb
+        angles (``repose``), template space; None without.
+    posed : (V, 3) float64
+        The template as matched (posed when ``repose``), template space.
+    cam : (V, 3) float64
+        ``posed`` placed in the color camera frame, metres.
+    parts_cam : (V, 3) float64
+        ``cam`` with the head turned and sized about the neck (where the end
+        anchors start from).
+    placed_joints : (20, 3) float64
+        The template's joints posed and placed (the neck's and head's with the
+        head), color camera frame.
+    joints_xy : dict of str to (2,) float64
+        The sensor's joints projected into the color image, pixels ``(x, y)``;
+        NaN where untracked.
+    pixel_scale : float
+        The segmentation's scale at the body's depth (``segmentation.pixel_scale``).
+    segmentation : Segmentation or None
+        None in the ``kraevoy`` mode.
+    """
+
+    joints_cam: np.ndarray
+    placement: Placement
+    transforms: Optional[np.ndarray]
+    posed: np.ndarray
+    cam: np.ndarray
+    parts_cam: np.ndarray
+    placed_joints: np.ndarray
+    joints_xy: dict
+    pixel_scale: float
+    segmentation: Optional[Segmentation]
+
+
+@dataclasses.dataclass(frozen=True)
+class EndParts:
+    """The end-part refits' result: the skeleton re-measured on the depth image and refitted to the outline.
+
+    Attributes
+    ----------
+    measured : (20, 3) float64
+        The sensor's joints (color camera frame) with the shoulders', knees'
+        and ankles' depth re-measured on the depth image (``depth_joints``);
+        the sensor's own where not re-measured.
+    fitted : ContourJoints or None
+        The skeleton refitted to the outline (``contour_joints``); None when
+        off or in the ``kraevoy`` mode.
+    """
+
+    measured: np.ndarray
+    fitted: Optional[ContourJoints]
+
+    @property
+    def guide_joints(self) -> np.ndarray:
+        """(20, 3) float64: the joints the limb guide turns the template's limbs onto, color camera frame."""
+        return self.fitted.joints_cam if self.fitted is not None else self.measured
+
+
+@dataclasses.dataclass(frozen=True)
+class Matches:
+    """The matching stage's result: per matched anchor set, its anchors' contour targets in the image.
+
+    Attributes
+    ----------
+    sets : tuple of (n_k,) int64
+        The edge anchors (vertex indices) of each matched set: the eight
+        paths', or one set of all edge anchors in the ``kraevoy`` mode.
+    anchor_xy, target_xy : tuple of (n_k, 2) float64
+        The anchors projected, and their image targets, color pixels ``(x, y)``.
+    matched : tuple of (n_k,) bool
+        Which anchors kept a contour point (the others were interpolated).
+    guide : (V, 3) float64
+        The template the correspondences were sought on (limbs guided onto the
+        refitted joints), color camera frame; its depths are the targets'.
+    """
+
+    sets: tuple
+    anchor_xy: tuple
+    target_xy: tuple
+    matched: tuple
+    guide: np.ndarray
+
+
+@dataclasses.dataclass(frozen=True)
+class FrontSurface:
+    """The front-surface stage's result: the decoded body with its front on the depth image.
+
+    Attributes
+    ----------
+    vertices : (V, 3) float64
+        The body, template rest space: the decoded one moved along the camera's
+        rays onto the depth image, its unseen back from the shape space (the
+        decoded one as is when the depth fit did not run).
+    contour_vertices : (V, 3) float64 or None
+        The decoded (contour-only) body; None when the depth fit did not run.
+    depth_surface : DepthSurface or None
+    prior_body : (V, 3) float64 or None
+        The shape-space body the prior fitted (None when it was not used).
+    timings : dict of str to float
+        Seconds of the depth fit (``depth_surface``) and the prior (``body_prior``), when they ran.
+    """
+
+    vertices: np.ndarray
+    contour_vertices: Optional[np.ndarray]
+    depth_surface: Optional[DepthSurface]
+    prior_body: Optional[np.ndarray]
+    timings: dict
+
+
+def check_encoding(anchors: Anchors, encoding: mean_value.Encoding) -> None:
+    """Refuse an encoding made for other anchors than ``anchors`` (before any stage of the reshaping runs)."""
+    if not np.array_equal(encoding_anchor_indices(anchors), encoding.anchor_indices):
+        raise HumanModelError("the encoding was made for other anchors; re-encode the template")
+
+
+def segment(template: Template, anchors: Anchors, capture: Capture, contour: np.ndarray, *,
+            params: ReshapeParams = ReshapeParams(), shift_line: tuple | None = None) -> Segmented:
+    """The segmentation stage: place the template on the skeleton, cut the contour into body-part paths (§5.3.1).
+
+    The similarity placement (optionally the limbs reposed), the head turned
+    and sized (by the skull's outline with ``head_from_outline``), and the
+    contour segmented at the projected joints.
 
     Parameters
     ----------
@@ -482,20 +627,13 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         simulator's true contour for the "truth contour" comparison).
     shift_line : (a, b), optional
         The silhouette stage's depth→color shift (see :func:`color_frame_joints`).
-    shape_space : ShapeSpace, optional
-        The template's body-shape space (``body_prior``); ignored if made for another mesh.
 
     Raises
     ------
     HumanModelError
-        The capture lacks joints or calibration, the segmentation fails, or a
-        path has fewer contour points than anchors.
+        The capture lacks joints or calibration, too few placement joints are
+        tracked, or the segmentation fails.
     """
-    timings = {}
-    t0 = time.perf_counter()
-    idx = encoding_anchor_indices(anchors)
-    if not np.array_equal(idx, encoding.anchor_indices):
-        raise HumanModelError("the encoding was made for other anchors; re-encode the template")
     joints_cam = color_frame_joints(capture, shift_line)
     placement = place_template(template, joints_cam)
     transforms = None
@@ -504,7 +642,6 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         transforms = pose_transforms(template, repose_rotations(template, joints_cam, placement))
         posed = skin(template, transforms)
     cam = placement.apply(posed)
-    tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
     placed_joints = placement.apply(_posed_joints(template, transforms))
     # The head turns about the neck to the skeleton's neck→head direction (§5.2.1).
     head_s, head_r, head_t = _head_similarity(template, joints_cam, placement, capture, params)
@@ -513,9 +650,7 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
     parts_cam[head_vids] = head_s * cam[head_vids] @ head_r.T + head_t
     head_joints = [JOINT_NAMES.index("ShoulderCenter"), JOINT_NAMES.index("Head")]
     placed_joints[head_joints] = head_s * placed_joints[head_joints] @ head_r.T + head_t
-    timings["placement"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     pj = _project(np.nan_to_num(joints_cam, nan=1.0), capture)
     pj[~np.all(np.isfinite(joints_cam), axis=1)] = np.nan
     joints_xy = {n: pj[i] for i, n in enumerate(JOINT_NAMES)}
@@ -533,31 +668,62 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
                                                           scale=s_head)
                 parts_cam[head_vids] = head_s * cam[head_vids] @ head_r.T + head_t
                 placed_joints[head_joints] = head_s * placed_joints[head_joints] @ head_r.T + head_t
-    timings["segmentation"] = time.perf_counter() - t0
+    return Segmented(joints_cam=joints_cam, placement=placement, transforms=transforms, posed=posed, cam=cam,
+                     parts_cam=parts_cam, placed_joints=placed_joints, joints_xy=joints_xy, pixel_scale=scale,
+                     segmentation=seg)
 
-    t0 = time.perf_counter()
+
+def refit_end_parts(anchors: Anchors, capture: Capture, segmented: Segmented, *,
+                    params: ReshapeParams = ReshapeParams()) -> EndParts:
+    """The end-part refits (beyond §5.2.1): joint depths re-measured, head, hands and feet placed by their outline.
+
+    ``depth_joints``: the shoulders', knees' and ankles' depth read on the
+    depth image (each joint moves along its ray); ``contour_joints``: the
+    skeleton's ends refitted to their stretches of the segmented contour.
+    """
     fitted = None
-    measured = joints_cam.copy()
+    measured = segmented.joints_cam.copy()
     if params.depth_joints and capture.depth is not None:
         # shoulder, knee and ankle depths re-measured on the depth image (see depth_joints)
-        for name, dz in joint_depth_offsets(capture, cam, placed_joints, params=params.depth_fit).items():
+        for name, dz in joint_depth_offsets(capture, segmented.cam, segmented.placed_joints,
+                                            params=params.depth_fit).items():
             i = JOINT_NAMES.index(name)
             measured[i] = measured[i] * (measured[i, 2] + dz) / measured[i, 2]  # along its ray
-    guide_joints = measured
-    if seg is not None and params.contour_joints:
-        fitted = fit_contour_joints(parts_cam, anchors.end_sets, placed_joints, measured, seg,
-                                    capture.calibration.color, params=params.contour_fit)
-        guide_joints = fitted.joints_cam
+    if segmented.segmentation is not None and params.contour_joints:
+        fitted = fit_contour_joints(segmented.parts_cam, anchors.end_sets, segmented.placed_joints, measured,
+                                    segmented.segmentation, capture.calibration.color, params=params.contour_fit)
+    return EndParts(measured=measured, fitted=fitted)
+
+
+def match_anchors(template: Template, anchors: Anchors, capture: Capture, contour: np.ndarray,
+                  segmented: Segmented, guide_joints: np.ndarray, *,
+                  params: ReshapeParams = ReshapeParams()) -> Matches:
+    """The matching stage: the placed (guided) template's edge anchors matched to the contour paths (§3.4).
+
+    Parameters
+    ----------
+    contour : (K, 2) float64
+        The outline (color pixels) the ``kraevoy`` mode resamples as one path;
+        the segmented mode uses ``segmented.segmentation``'s paths.
+    guide_joints : (20, 3) float64
+        The joints the limb guide turns the limbs onto (``EndParts.guide_joints``), color camera frame.
+
+    Raises
+    ------
+    HumanModelError
+        A path has fewer contour points than anchors.
+    """
+    placement, cam, seg = segmented.placement, segmented.cam, segmented.segmentation
     guide = cam
     if params.limb_guide and not params.repose:
         # Only for finding correspondences: the template with its limbs stretched
         # and turned onto the participant's joints, so a knee anchor is looked
         # for near the participant's knee. Shape and targets stay the template's.
         guide = placement.apply(skin(template, limb_guide_transforms(template, guide_joints, placement)))
-    normals_cam = vertex_normals(guide, tris)
+    normals_cam = vertex_normals(guide, _triangles(template))
     xy_all = _project(guide, capture)
     if params.matching.proximity_unit == "shoulder":
-        jxy = _project(placed_joints, capture)
+        jxy = _project(segmented.placed_joints, capture)
         unit = float(np.linalg.norm(jxy[JOINT_NAMES.index("ShoulderLeft")] - jxy[JOINT_NAMES.index("ShoulderRight")]))
     else:
         unit = None  # the resampling interval, known once the contour is resampled
@@ -572,10 +738,11 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         from .contour import contour_normals
         from .segmentation import resample_closed, skeleton_paths
 
-        interval = params.segmentation.interval_px * scale
+        interval = params.segmentation.interval_px * segmented.pixel_scale
         pts = resample_closed(np.asarray(contour, np.float64), interval)
         nrm = contour_normals(pts, step=1)
-        keep = np.concatenate(skeleton_paths(pts, joints_xy, scale, params=params.segmentation))
+        keep = np.concatenate(skeleton_paths(pts, segmented.joints_xy, segmented.pixel_scale,
+                                             params=params.segmentation))
         sets = (anchors.edge_indices,)
         paths = [(pts[keep], nrm[keep])]
     if unit is None:
@@ -592,13 +759,36 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
         anchor_xy.append(a_xy)
         target_xy.append(anchor_targets_2d(pts, m))
         matched.append(m.point_of_anchor >= 0)
-    timings["matching"] = time.perf_counter() - t0
+    return Matches(sets=tuple(sets), anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
+                   guide=guide)
 
-    t0 = time.perf_counter()
+
+def place_anchor_targets(template: Template, anchors: Anchors, capture: Capture, segmented: Segmented,
+                         end_parts: EndParts, matches: Matches) -> np.ndarray:
+    """The anchor-targets stage: where each of the encoding's anchors goes, template rest space.
+
+    A matched edge anchor moves to its contour point in the image plane at its
+    own (guided) depth; the end anchors move rigidly: by the outline's shift
+    when refitted, else the head with its similarity and the hands and feet by
+    their joint's translation (§5.2.1). With ``repose`` the targets are brought
+    back to the rest pose through each anchor's blended bone transform.
+
+    Returns
+    -------
+    (A, 3) float64
+        Targets of ``encoding_anchor_indices(anchors)``, in that order.
+
+    Raises
+    ------
+    HumanModelError
+        A hand or foot is placed by its joint and the joint is not tracked.
+    """
+    idx = encoding_anchor_indices(anchors)
+    cam, parts_cam, fitted, measured = segmented.cam, segmented.parts_cam, end_parts.fitted, end_parts.measured
     targets_cam = np.array(cam)  # start from the placed template; anchors are overwritten below
     k = capture.calibration.color
-    for vids, txy in zip(sets, target_xy):
-        targets_cam[vids] = back_project(txy, guide[vids, 2], k.matrix(), k.distortion)
+    for vids, txy in zip(matches.sets, matches.target_xy):
+        targets_cam[vids] = back_project(txy, matches.guide[vids, 2], k.matrix(), k.distortion)
     for part, vids in anchors.end_sets.items():
         if fitted is not None and part in fitted.part_shifts:
             targets_cam[vids] = parts_cam[vids] + fitted.part_shifts[part]   # placed by the outline
@@ -609,24 +799,52 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
             if not np.all(np.isfinite(measured[j])):
                 raise HumanModelError(f"placing the {part.replace('_', ' ')} needs the {END_PART_JOINTS[part]} "
                                       "joint; it is not tracked")
-            targets_cam[vids] = cam[vids] + (measured[j] - placed_joints[j])
-    targets = placement.inverse(targets_cam[idx])
-    if transforms is not None:  # back to the rest pose through each anchor's own blended bone transform
-        m = blended_transforms(template, transforms, idx)
+            targets_cam[vids] = cam[vids] + (measured[j] - segmented.placed_joints[j])
+    targets = segmented.placement.inverse(targets_cam[idx])
+    if segmented.transforms is not None:  # back to the rest pose through each anchor's own blended bone transform
+        m = blended_transforms(template, segmented.transforms, idx)
         targets = np.einsum("nij,nj->ni", np.linalg.inv(m), np.column_stack([targets, np.ones(len(idx))]))[:, :3]
-    timings["targets"] = time.perf_counter() - t0
+    return targets
 
-    t0 = time.perf_counter()
-    result = mean_value.decode(encoding, targets, params=params.mean_value)
-    timings["decoding"] = time.perf_counter() - t0
 
-    vertices, contour_vertices, surface, prior_body = result.vertices, None, None, None
+def decode_shape(encoding: mean_value.Encoding, targets: np.ndarray, *,
+                 params: ReshapeParams = ReshapeParams()) -> mean_value.DecodeResult:
+    """The decoding stage: the mean-value engine (§3.5) from the anchor targets, template rest space.
+
+    Parameters
+    ----------
+    targets : (A, 3) float64
+        :func:`place_anchor_targets`' targets of the encoding's anchors.
+    """
+    return mean_value.decode(encoding, targets, params=params.mean_value)
+
+
+def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: np.ndarray, segmented: Segmented, *,
+              params: ReshapeParams = ReshapeParams(), shift_line: tuple | None = None,
+              shape_space: ShapeSpace | None = None) -> FrontSurface:
+    """The front-surface stage (beyond the dissertation): the decoded body's front put on the depth image.
+
+    Runs with ``depth_surface`` when the capture has depth and a body index
+    (:mod:`.depth_surface`); then, with ``body_prior`` and a ``shape_space``
+    made for this mesh (not with ``repose``), the back nobody saw takes the
+    depth of the shape-space body fitted to the rest (:mod:`.body_prior`),
+    along the camera's rays, so the outline stays the contour fit's.
+
+    Parameters
+    ----------
+    decoded : (V, 3) float64
+        The decoded body, template rest space.
+    shape_space : ShapeSpace, optional
+        The template's body-shape space; ignored if made for another mesh.
+    """
+    vertices, contour_vertices, surface, prior_body, timings = decoded, None, None, None, {}
+    placement, tris = segmented.placement, _triangles(template)
     if params.depth_surface and capture.depth is not None and capture.body_index is not None:
         t0 = time.perf_counter()
-        vertices, surface = _fit_front_to_depth(template, anchors, result.vertices, placement, capture, tris,
-                                                joints_cam if params.repose else None, shift_line,
+        vertices, surface = _fit_front_to_depth(template, anchors, decoded, placement, capture, tris,
+                                                segmented.joints_cam if params.repose else None, shift_line,
                                                 params.depth_surface_fit)
-        contour_vertices = result.vertices
+        contour_vertices = decoded
         timings["depth_surface"] = time.perf_counter() - t0
         if (params.body_prior and not params.repose and shape_space is not None
                 and shape_space.basis.shape[0] == 3 * len(vertices)):
@@ -640,11 +858,28 @@ def reshape(template: Template, anchors: Anchors, encoding: mean_value.Encoding,
             before, after = placement.apply(vertices), placement.apply(backed)
             vertices = placement.inverse(move_along_rays(before, after[:, 2] - before[:, 2]))
             timings["body_prior"] = time.perf_counter() - t0
-    return ReshapeResult(vertices=vertices, placement=placement, posed_rest=posed, segmentation=seg,
-                         anchor_sets=tuple(sets), anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
-                         anchor_targets=targets, decode=result, timings=timings, joints_cam=joints_cam,
-                         contour_joints=fitted, contour_vertices=contour_vertices, depth_surface=surface,
-                         prior_body=prior_body)
+    return FrontSurface(vertices=vertices, contour_vertices=contour_vertices, depth_surface=surface,
+                        prior_body=prior_body, timings=timings)
+
+
+def reshape_result(segmented: Segmented, end_parts: EndParts, matches: Matches, targets: np.ndarray,
+                   decoded: mean_value.DecodeResult, front: FrontSurface, timings: dict) -> ReshapeResult:
+    """The reshaping stages' results gathered into one :class:`ReshapeResult` (kept for display and evaluation).
+
+    ``timings``: seconds per reshaping stage; the front surface's own split is added to it.
+    """
+    return ReshapeResult(vertices=front.vertices, placement=segmented.placement, posed_rest=segmented.posed,
+                         segmentation=segmented.segmentation, anchor_sets=matches.sets, anchor_xy=matches.anchor_xy,
+                         target_xy=matches.target_xy, matched=matches.matched, anchor_targets=targets,
+                         decode=decoded, timings={**timings, **front.timings}, reposed=segmented.transforms is not None,
+                         joints_cam=segmented.joints_cam, contour_joints=end_parts.fitted,
+                         contour_vertices=front.contour_vertices, depth_surface=front.depth_surface,
+                         prior_body=front.prior_body)
+
+
+def _triangles(template: Template) -> np.ndarray:
+    """The template's faces as triangles, (T, 3) int64."""
+    return quads_to_triangles(template.face_vertex_counts, template.face_vertices)
 
 
 #: The depth fit's mesh Laplacian and rigid-part basis of the last template seen (by mesh hash and anchors).
@@ -703,9 +938,14 @@ def _posed_joints(template: Template, transforms: Optional[np.ndarray]) -> np.nd
 
 
 def model_camera_vertices(result: ReshapeResult, template: Template, capture: Capture, *,
-                          repose: bool) -> np.ndarray:
-    """The reshaped model placed (and posed, when ``repose``) in the color camera frame, for evaluation."""
+                          repose: Optional[bool] = None) -> np.ndarray:
+    """(V, 3) float64: the reshaped model placed (and posed, when reposed) in the color camera frame, metres.
+
+    ``repose`` defaults to ``result.reposed`` (the model is posed the way it was matched).
+    """
     v = result.vertices
+    if repose is None:
+        repose = result.reposed
     if repose:
         from .template import evaluate_bone_rules, skin
 

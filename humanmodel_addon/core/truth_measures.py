@@ -68,8 +68,7 @@ def measure(template, result, capture, truth) -> dict:
         out["silhouette_max_gap_px"] = gap["max_gap"]
         out["silhouette_mean_signed_px"] = gap["mean_signed"]
     try:
-        repose = bool(not np.array_equal(result.reshape.posed_rest, template.vertices))
-        cam = model_camera_vertices(result.reshape, template, capture, repose=repose)
+        cam = model_camera_vertices(result.reshape, template, capture)  # posed when it was reposed
         tri = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
         cov = model_coverage(cam, tri, capture.calibration.color)
         out["model_contour_diff_px"] = float(model_contour_diff(cov, truth.contour,

@@ -218,7 +218,14 @@ def run(ctx) -> Section:
         ["  … until the worker reached its stage boundary (s)", rows.get("cancel_worker_stop_s", float("nan")), "", ""],
     ])]
     md.append("\nWarm process, median seconds per stage:\n\n")
-    md.append(md_table(["stage", "median (s)"], [[s, v] for s, v in stage_medians.items()]))
+    from humanmodel_addon.core.pipeline import RESHAPE_STAGES
+
+    reshape = [s for s in stage_names if s in RESHAPE_STAGES]
+    reshape_median = (statistics.median(sum(r["stages"][s] for s in reshape) for r in ok_warm)
+                      if ok_warm and reshape else float("nan"))
+    rows["warm_reshape_median_s"] = reshape_median
+    md.append(md_table(["stage", "median (s)"], [[s, v] for s, v in stage_medians.items()]
+                       + [[f"the reshaping ({', '.join(reshape)})", reshape_median]]))
     if ok_fresh:
         md.append("\nFresh process split (median seconds): ")
         md.append(", ".join(f"{k} {statistics.median(r[k] for r in ok_fresh):.2f}"

@@ -100,8 +100,7 @@ def _results(ctx, mode):
 def _model_camera(template, reshape, capture):
     from humanmodel_addon.core.reshaping import model_camera_vertices
 
-    repose = not np.array_equal(reshape.posed_rest, template.vertices)
-    return model_camera_vertices(reshape, template, capture, repose=repose)
+    return model_camera_vertices(reshape, template, capture)  # posed when it was reposed
 
 
 def _project(points, matrix):

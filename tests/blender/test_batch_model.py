@@ -127,7 +127,7 @@ def test_cluster_writes_the_five_and_reports_the_corrupt_one(cluster_run, six):
     assert len(good) == 5
     for r in good:
         assert 1.0 < r["height_m"] < 2.3 and r["silhouette_diff_px"] is not None
-        assert {"silhouette", "reshape", "texture", "write", "total"} <= set(r["timings_s"])
+        assert {"silhouette", "decoding", "texture", "write", "total"} <= set(r["timings_s"])
     csv_lines = (out / "results.csv").read_text().splitlines()
     assert csv_lines[0].startswith("capture,folder,status,reason,height_m") and len(csv_lines) == 7
 

@@ -54,7 +54,7 @@ def test_timer_ticks_poll_the_worker_until_the_result_is_stored(loaded):
         time.sleep(0.02)
     assert status == {"FINISHED"}, reports
     st = runtime.state(context.scene)
-    assert st.result is not None and set(st.result.timings) >= {"prepare", "silhouette", "reshape", "rig"}
+    assert st.result is not None and set(st.result.timings) >= {"prepare", "silhouette", "decoding", "rig"}
     assert not st.running and op._run is None
     print(f"longest timer tick while building: {longest:.3f} s")  # the bench measures it; not asserted here
 

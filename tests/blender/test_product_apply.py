@@ -200,7 +200,7 @@ def test_invoke_in_background_runs_synchronously_and_makes_previews(template_obj
     assert bpy.ops.humanmodel.load_sample() == {"FINISHED"}
     assert bpy.ops.humanmodel.build("INVOKE_DEFAULT") == {"FINISHED"}
     st = runtime.state(scene)
-    assert st.result is not None and set(st.result.timings) >= {"prepare", "silhouette", "reshape", "rig"}
+    assert st.result is not None and set(st.result.timings) >= {"prepare", "silhouette", "decoding", "rig"}
     assert template_io.content_digest(body, rig) == digest  # building alone changes nothing
     trimap = bpy.data.images["HumanModel Trimap"]
     assert tuple(trimap.size) == (640, 480)

@@ -32,10 +32,8 @@ def make_texture(template, result, capture, *, silhouette=None, size: int = DEFA
         Atlas side, texels.
     params : TextureParams
     repose : bool, optional
-        Whether the result was matched in a reposed template (then the model
-        is posed the same way before projecting). Default: detected — the
-        reshaping keeps ``posed_rest`` equal to the template's vertices unless
-        it reposed.
+        Whether to pose the model to the participant's limb angles before
+        projecting; default ``result.reposed`` (posed the way it was matched).
     contour : (K, 2) float64, optional
         Without a silhouette, the region inside this closed outline (color
         pixels ``(x, y)``) is the matte: the pipeline run on a given contour
@@ -51,9 +49,7 @@ def make_texture(template, result, capture, *, silhouette=None, size: int = DEFA
     from ..reshaping import model_camera_vertices
 
     capture.require("calibration", stage="texture")
-    if repose is None:
-        repose = not np.array_equal(np.asarray(result.posed_rest), np.asarray(template.vertices))
-    cam = model_camera_vertices(result, template, capture, repose=bool(repose))
+    cam = model_camera_vertices(result, template, capture, repose=repose)
     k = capture.calibration.color
     alpha = mask = None
     if silhouette is not None:
