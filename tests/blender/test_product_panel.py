@@ -47,7 +47,7 @@ def test_panels_draw_in_every_state(template_objects):
     assert bpy.ops.humanmodel.build() == {"FINISHED"}
     labels = _labels(_draw_all(ctx))
     assert any(t.startswith("silhouette_contour_diff_px") for t in labels)
-    assert any(t.startswith("reshape:") for t in labels)
+    assert any(t.startswith("decoding:") for t in labels)
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}
     _draw_all(ctx)
     body, _ = template_objects
