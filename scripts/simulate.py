@@ -32,7 +32,7 @@ import numpy as np
 REPO = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from humanmodel_addon.core.simulator import (SimulatorParams, evaluation_params, participant_seeds,  # noqa: E402
+from humanmodel_addon.core.simulator import (SimulatorParams, evaluation_params, participant_seeds, population_strata,  # noqa: E402
                                              simulate_participant, write_participant)
 from humanmodel_addon.core.template import load_template  # noqa: E402
 
@@ -111,10 +111,11 @@ def simulate(count: int, seed: int, out: pathlib.Path | None = None, *, photos: 
     result = []
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
+    strata = population_strata(seed, count, params)
     for i, s in enumerate(participant_seeds(seed, count)):
         t0 = time.perf_counter()
         capture, truth = simulate_participant(s, params=params, background=background, targets=targets,
-                                              template=template)
+                                              template=template, stratum=strata[i])
         if out is not None:
             write_participant(out / f"participant_{i:02d}", capture, truth, overwrite=overwrite)
         if verbose:

@@ -149,7 +149,9 @@ class PoseMatch:
     Attributes
     ----------
     matched : bool
-        Every compared bone is tracked and inside its range.
+        Every compared bone is tracked and inside its range; a forearm is
+        also inside when it is in line with its own upper arm within the
+        range's tolerance (a straight elbow).
     angles : dict of str to float
         Measured frontal angle per bone, degrees (NaN when not measurable).
     errors : dict of str to float
@@ -352,6 +354,10 @@ def template_pose_ranges(template, *, params: PoseParams = PoseParams()) -> tupl
     return pose_ranges(template.joint_positions(), params=params)
 
 
+#: Forearm -> its upper arm: a forearm matches the template's forearm angle or, a straight elbow, its own
+#: upper arm's (people told to hold the template's pose keep their elbows anywhere from straight to its bend).
+_STRAIGHT_ELBOW = {"lowerarm_l": "upperarm_l", "lowerarm_r": "upperarm_r"}
+
 #: Bones whose excess over their range is this close to the worst count as equally wrong (degrees).
 _TIE_DEG = 2.0
 
@@ -415,9 +421,16 @@ def match_pose(joints: Optional[Joints], ranges, *, params: PoseParams = PosePar
     for r in ranges:
         if r.start in missing or r.end in missing:
             angles[r.name] = math.nan
+    for r in ranges:
         a = angles[r.name]
         errors[r.name] = a - r.center_deg
-        excess[r.name] = math.inf if not math.isfinite(a) else abs(errors[r.name]) - r.tolerance_deg
+        off = abs(errors[r.name])
+        upper = angles.get(_STRAIGHT_ELBOW.get(r.name), math.nan)
+        if math.isfinite(upper):
+            # A straight elbow is accepted too: the forearm in line with the person's own upper arm
+            # (the reshaping's repose, or its fit of the outline, takes the difference in bend out).
+            off = min(off, abs(a - upper))
+        excess[r.name] = math.inf if not math.isfinite(a) else off - r.tolerance_deg
     worst_excess = max(excess.values())
     # A swung upper arm carries the forearm with it: name the first bone (trunk outward) within
     # _TIE_DEG of the worst, so the hint says "arm" rather than "forearm".

@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import pathlib
 from typing import Callable, Optional
 
@@ -159,7 +160,11 @@ class SimulatorParams:
     pose_model : {"a_pose", "cooperative"}
         "a_pose": the template's A-pose with the small changes above; "cooperative": absolute angles a
         cooperative person holds (``arm_angle_deg`` from the body, ``elbow_bend_deg``, ``leg_angle_deg``
-        from the vertical, a torso lean up to ``torso_lean_deg``).
+        from the vertical, a torso lean up to ``torso_lean_deg``). ``elbow_bend_deg`` is the elbow's
+        absolute bend (0 = straight), whatever the template's rest bend.
+    stratified : bool
+        Sex, stature and face tracking spread over the population rather than drawn
+        (:func:`population_strata`; a population of ten then spans the whole stature range).
     """
 
     supersample: int = 4
@@ -195,9 +200,10 @@ class SimulatorParams:
     no_face_fraction: float = 0.0
     pose_model: str = "a_pose"
     arm_angle_deg: tuple = (20.0, 60.0)
-    elbow_bend_deg: tuple = (0.0, 35.0)
+    elbow_bend_deg: tuple = (0.0, 50.0)
     leg_angle_deg: tuple = (2.0, 12.0)
     torso_lean_deg: float = 4.0
+    stratified: bool = False
 
     def __post_init__(self):
         if self.fold_near_armpit not in (None, "left", "right", "random"):
@@ -228,7 +234,7 @@ def evaluation_params() -> SimulatorParams:
         pixel_filter_px=1.5, light_jitter=True, lookalike_behind_limbs=True, depth_model="mixed",
         misregistration_jitter=True, measure_weight=0.7, local_shape_m=0.012, head_scale=(0.88, 1.15),
         no_face_fraction=0.25, pose_model="cooperative", female_fraction=0.5,
-        stature_female_m=(1.40, 1.95), stature_male_m=(1.55, 2.30), body_yaw_deg=6.0)
+        stature_female_m=(1.40, 1.95), stature_male_m=(1.55, 2.30), body_yaw_deg=6.0, stratified=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -253,14 +259,70 @@ def participant_seeds(seed: int, count: int) -> list[int]:
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(int(seed)).spawn(int(count))]
 
 
-def _sample_participant(rng: np.random.Generator, params: SimulatorParams) -> dict:
+@dataclasses.dataclass(frozen=True)
+class Stratum:
+    """One participant's place in a stratified population (:func:`population_strata`).
+
+    Attributes
+    ----------
+    female : bool
+    stature_quantile : float
+        Where the stature lies in its sex's range (``stature_female_m`` or
+        ``stature_male_m``), 0 = shortest, 1 = tallest.
+    face_tracked : bool
+        False: the capture has no face tracking.
+    """
+
+    female: bool
+    stature_quantile: float
+    face_tracked: bool
+
+
+def population_strata(seed: int, count: int, params: SimulatorParams) -> list:
+    """Sex, stature and face tracking per participant, spread over their ranges rather than drawn.
+
+    Ten random draws can miss the tallest, the shortest or every capture
+    without face tracking (seed 16 drew statures 1.55-2.13 m and no capture
+    without a face), so a stratified population (``params.stratified``) fixes
+    them per participant: the sexes alternate (``female_fraction`` is then
+    ignored), each sex's statures are evenly spaced from the bottom to the top
+    of its range in an order shuffled by ``seed``, and ``round(count *
+    no_face_fraction)`` captures spread over the population lack face
+    tracking. Everything else stays random per participant.
+
+    Returns
+    -------
+    list of Stratum or None
+        ``count`` entries; all None when ``params.stratified`` is False.
+    """
+    count = int(count)
+    if not params.stratified:
+        return [None] * count
+    rng = np.random.default_rng([int(seed), 0x57A7])
+    female = [i % 2 == 0 for i in range(count)]
+    quantile = [0.0] * count
+    for sex in (True, False):
+        idx = [i for i in range(count) if female[i] == sex]
+        for rank, i in zip(rng.permutation(len(idx)), idx):
+            quantile[i] = float(rank) / max(len(idx) - 1, 1)
+    k = int(math.floor(count * params.no_face_fraction + 0.5))
+    faceless = {int((j + 0.5) * count / k) for j in range(k)} if k else set()
+    return [Stratum(female[i], quantile[i], i not in faceless) for i in range(count)]
+
+
+def _sample_participant(rng: np.random.Generator, params: SimulatorParams, stratum: Optional[Stratum] = None) -> dict:
     female = bool(rng.random() < params.female_fraction)
+    if stratum is not None:
+        female = stratum.female
     sliders = MacroSliders(
         gender=float(rng.uniform(0.0, 0.15) if female else rng.uniform(0.85, 1.0)),
         age=float(rng.uniform(0.5, 0.7)), muscle=float(rng.uniform(0.3, 0.8)),
         weight=float(rng.uniform(0.15, 0.95)), height=float(rng.uniform(0.35, 0.65)),
         proportions=float(rng.uniform(0.3, 1.0)), races=tuple(float(r) for r in rng.dirichlet([2.0, 2.0, 2.0])))
-    stature = float(rng.uniform(*(params.stature_female_m if female else params.stature_male_m)))
+    stature_range = params.stature_female_m if female else params.stature_male_m
+    stature = float(rng.uniform(*stature_range))
+    if stratum is not None:
+        stature = float(stature_range[0] + stratum.stature_quantile * (stature_range[1] - stature_range[0]))
 
     def colour(h_range, s_range, v_range):
         hsv = np.array([[[rng.uniform(*h_range), rng.uniform(*s_range), rng.uniform(*v_range)]]], np.float32)
@@ -325,13 +387,24 @@ def _cooperative_pose(template: Template, heads: np.ndarray, tails: np.ndarray, 
         d = tails[b] - heads[b]
         return float(np.degrees(np.arctan2(abs(d[0]), -d[2])))
 
+    def elbow(side):
+        """The rest elbow's bend (degrees, 0 = straight) and its hinge axis (upper arm x forearm)."""
+        u = tails[template.bone_index(f"upperarm_{side}")] - heads[template.bone_index(f"upperarm_{side}")]
+        f = tails[template.bone_index(f"lowerarm_{side}")] - heads[template.bone_index(f"lowerarm_{side}")]
+        cos = float(u @ f / (np.linalg.norm(u) * np.linalg.norm(f)))
+        axis = np.cross(u, f)
+        return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))), axis / max(float(np.linalg.norm(axis)), 1e-12)
+
     pose = {}
     for i, side in enumerate(("l", "r")):
         pose[f"upperarm_{side}"] = {"abduction_deg": targets["arm_from_body_deg"][i]
                                     - frontal_angle(f"upperarm_{side}"),
                                     "flexion_deg": targets.get("arm_forward_deg", (0.0, 0.0))[i]}
-        pose[f"lowerarm_{side}"] = {"abduction_deg": targets["forearm_swing_deg"][i],
-                                    "flexion_deg": targets["elbow_bend_deg"][i]}
+        # The elbow's bend is absolute (0 = straight), whatever the template's rest bend: turn about the hinge.
+        rest_bend, hinge = elbow(side)
+        pose[f"lowerarm_{side}"] = {"abduction_deg": targets["forearm_swing_deg"][i], "flexion_deg": 0.0,
+                                    "hinge_deg": targets["elbow_bend_deg"][i] - rest_bend,
+                                    "hinge_axis": hinge.tolist()}
         pose[f"thigh_{side}"] = {"abduction_deg": targets["leg_from_vertical_deg"][i]
                                  - frontal_angle(f"thigh_{side}"), "flexion_deg": 0.0}
     pose["torso_lean"] = {"forward_deg": targets["lean_forward_deg"], "side_deg": targets["lean_side_deg"]}
@@ -533,7 +606,8 @@ def _calibration_json(cal: Calibration) -> dict:
 def simulate_participant(seed: int, *, params: SimulatorParams = SimulatorParams(),
                          background: Optional[BackgroundProvider] = None, targets: Optional[TargetSource] = None,
                          template: Optional[Template] = None, pose_targets: Optional[dict] = None,
-                         camera: Optional[dict] = None, fit_in_frame: bool = True) -> tuple[Capture, Truth]:
+                         camera: Optional[dict] = None, fit_in_frame: bool = True,
+                         stratum: Optional[Stratum] = None) -> tuple[Capture, Truth]:
     """Simulate one Kinect v1 capture of a participant, with its ground truth.
 
     Parameters
@@ -561,6 +635,9 @@ def simulate_participant(seed: int, *, params: SimulatorParams = SimulatorParams
     fit_in_frame : bool
         Back off until the whole person is in both images (default). False
         keeps the camera where it is: a person cut by the image border.
+    stratum : Stratum, optional
+        Sex, stature and face tracking fixed by the population
+        (:func:`population_strata`) instead of drawn.
 
     Returns
     -------
@@ -571,9 +648,11 @@ def simulate_participant(seed: int, *, params: SimulatorParams = SimulatorParams
     rng = np.random.default_rng(int(seed))
     template = load_template() if template is None else template
     background = procedural_background if background is None else background
-    part = _sample_participant(rng, params)
+    part = _sample_participant(rng, params, stratum)
     part["seed"] = int(seed)
     real = sample_realism(np.random.default_rng([int(seed), STREAM]), params)
+    if stratum is not None:
+        real["face_tracked"] = stratum.face_tracked
     if pose_targets is not None:
         real["pose_targets"] = dict(pose_targets)
     if camera is not None:
@@ -646,7 +725,10 @@ def simulate_participant(seed: int, *, params: SimulatorParams = SimulatorParams
         if bone_name == "body_yaw_deg":
             continue
         s = 1.0 if bone_name.endswith("_l") else -1.0
-        r = _rotation([0, 1, 0], -s * np.radians(angles["abduction_deg"]))  # away from the midline
+        r = np.eye(3)
+        if "hinge_deg" in angles:  # the elbow's bend, about its hinge (upper arm x forearm), positive = more bent
+            r = _rotation(angles["hinge_axis"], np.radians(angles["hinge_deg"]))
+        r = _rotation([0, 1, 0], -s * np.radians(angles["abduction_deg"])) @ r  # away from the midline
         r = _rotation([1, 0, 0], -np.radians(angles["flexion_deg"])) @ r  # forward (toward -Y)
         rotations[bone_name] = r
     T = pose_transforms(template, rotations, heads=heads)
@@ -905,8 +987,9 @@ def simulate_population(seed: int, count: int, *, params: SimulatorParams = Simu
                         template: Optional[Template] = None) -> list[tuple[Capture, Truth]]:
     """``count`` participants from the seeds of :func:`participant_seeds`."""
     template = load_template() if template is None else template
-    return [simulate_participant(s, params=params, background=background, targets=targets, template=template)
-            for s in participant_seeds(seed, count)]
+    return [simulate_participant(s, params=params, background=background, targets=targets, template=template,
+                                 stratum=st)
+            for s, st in zip(participant_seeds(seed, count), population_strata(seed, count, params))]
 
 
 def measure_misregistration(capture: Capture, truth: Truth) -> dict:

@@ -71,7 +71,7 @@ def _cases(ctx) -> dict:
     out = {}
     out["arms_down"] = _simulate(REFUSAL_SEED, pose_targets=_pose(4.0))
     # upper arms down and a little forward, forearms turned forward, up and in: the hands meet before the chest
-    out["hands_at_chest"] = _simulate(REFUSAL_SEED + 1, pose_targets=_pose(10.0, forward=15.0, elbow=50.0,
+    out["hands_at_chest"] = _simulate(REFUSAL_SEED + 1, pose_targets=_pose(10.0, forward=15.0, elbow=100.0,
                                                                            swing=-55.0))
     out["cut_by_border"] = _simulate(REFUSAL_SEED + 2, camera={"lateral_m": 0.75, "distance_m": 2.3},
                                      fit_in_frame=False)

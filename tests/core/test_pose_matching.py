@@ -70,8 +70,11 @@ def test_pose_raised_or_lowered_arms_do_not_match(template, ranges):
     assert raised.errors["upperarm_l"] == pytest.approx(45.0, abs=1e-6)
     assert "lower your left arm" in raised.message
     down = match_pose(_in_camera(swing_limbs(j, {"upperarm_r": -35.0, "lowerarm_r": -10.0})), ranges)
-    assert not down.matched and down.worst == "lowerarm_r"
-    assert "raise your right forearm" in down.message
+    assert not down.matched and down.worst == "upperarm_r"   # the whole arm hangs down: the hint names the arm
+    assert "raise your right arm" in down.message
+    # the forearm alone turned down across the body
+    across = match_pose(_in_camera(swing_limbs(j, {"lowerarm_r": -45.0})), ranges)
+    assert not across.matched and across.worst == "lowerarm_r" and "raise your right forearm" in across.message
     # both arms straight up
     up = match_pose(_in_camera(swing_limbs(j, {"upperarm_l": 130.0, "upperarm_r": 130.0})), ranges)
     assert not up.matched
@@ -149,3 +152,17 @@ def test_pose_simulated_participants_match(template, ranges, seed):
     pitch = truth.participant["camera"]["placement"]["pitch_deg"]
     m = match_pose(capture.joints, ranges, pitch_deg=pitch)
     assert m.matched, m.message
+
+
+def test_a_straight_elbow_matches_but_a_forearm_pointing_up_does_not(template, ranges):
+    # People told to hold the template's pose keep their elbows anywhere from straight to its bend: a forearm in
+    # line with its upper arm is accepted whatever the template's elbow; one raised far above it is not.
+    j = template.joint_positions()
+    upper = frontal_angles(j)["upperarm_l"]
+    lower = frontal_angles(j)["lowerarm_l"]
+    straight = swing_limbs(j, {"lowerarm_l": upper - lower - 25.0, "upperarm_l": -12.0})
+    a = frontal_angles(straight)
+    assert abs(a["lowerarm_l"] - a["upperarm_l"]) > 24.0 and abs(a["lowerarm_l"] - lower) > 40.0
+    assert match_pose(_in_camera(straight), ranges).matched
+    raised = match_pose(_in_camera(swing_limbs(j, {"lowerarm_l": 60.0})), ranges)
+    assert not raised.matched and raised.worst == "lowerarm_l" and "lower your left forearm" in raised.message

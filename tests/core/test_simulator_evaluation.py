@@ -7,7 +7,8 @@ import pytest
 from humanmodel_addon.core.evaluation import fractional_alpha_per_contour_point
 from humanmodel_addon.core.simulation.realism import (KINECT_V1_BASELINE_M, KINECT_V1_SUBPIXEL, filter_downsample,
                                                       sample_realism, sensor_depth)
-from humanmodel_addon.core.simulator import SimulatorParams, evaluation_params, simulate_participant
+from humanmodel_addon.core.simulator import (SimulatorParams, evaluation_params, population_strata,
+                                             simulate_participant)
 from humanmodel_addon.core.skeleton import JOINT_NAMES
 
 FX = 594.2
@@ -82,4 +83,20 @@ def test_evaluation_participant_is_softer_posed_and_untracked_face(evaluated):
         arm = j[JOINT_NAMES.index(f"Elbow{side}")] - j[JOINT_NAMES.index(f"Shoulder{side}")]
         angle = np.degrees(np.arctan2(abs(arm[0]), arm[1]))
         assert angle == pytest.approx(targets["arm_from_body_deg"][i], abs=8.0)
+        # the elbow's bend is absolute (0 = straight), not added to the template's rest bend
+        fore = j[JOINT_NAMES.index(f"Wrist{side}")] - j[JOINT_NAMES.index(f"Elbow{side}")]
+        bend = np.degrees(np.arccos(arm @ fore / np.linalg.norm(arm) / np.linalg.norm(fore)))
+        assert bend == pytest.approx(targets["elbow_bend_deg"][i], abs=8.0)
     assert 1.40 <= truth.participant["stature_m"] <= 2.30
+
+
+def test_a_stratified_population_spans_the_statures_both_sexes_and_untracked_faces():
+    params = evaluation_params()
+    strata = population_strata(16, 10, params)
+    assert sum(s.female for s in strata) == 5
+    for sex in (True, False):
+        q = sorted(s.stature_quantile for s in strata if s.female == sex)
+        assert q[0] == 0.0 and q[-1] == 1.0          # the shortest and the tallest of each sex's range
+    assert sum(not s.face_tracked for s in strata) == round(10 * params.no_face_fraction + 1e-9)
+    assert {s.female for s in strata if not s.face_tracked} == {True, False}
+    assert population_strata(16, 10, SimulatorParams()) == [None] * 10   # the tuning population draws them
