@@ -32,6 +32,7 @@ from .plausibility import PlausibilityParams, check_capture
 from .pose import PoseParams, match_pose, template_pose_ranges
 from . import reshaping
 from .reshaping import ReshapeParams, ReshapeResult, template_encoding
+from .rough_mask import check_person_in_color_view
 from .silhouette import Silhouette, SilhouetteParams, extract_silhouette, rough_silhouette
 from .texture import TextureResult, bake_side, make_texture, uv_layout
 from .template import SHIPPED_ANCHORS, SHIPPED_TEMPLATE, Template, evaluate_bone_rules, load_template
@@ -301,6 +302,9 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
 
     t0 = time.perf_counter()
     if params.pose_gate:
+        if capture.body_index is not None and capture.calibration is not None and contour is None:
+            # A person half out of view has a half-guessed skeleton: say so before judging the pose.
+            check_person_in_color_view(capture)
         check_pose(capture, template, params=params.pose)
     yield step("pose", t0)
 

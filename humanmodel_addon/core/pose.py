@@ -364,6 +364,14 @@ _TIE_DEG = 2.0
 _LIMB_WORDS = {"upperarm": "arm", "lowerarm": "forearm", "thigh": "leg", "calf": "lower leg"}
 
 
+def _bone_words(name: str) -> str:
+    """A tracked bone in the participant's words: "your left forearm", "your trunk"."""
+    start, end, side = TRACKED_BONES[name]
+    if side == 0:
+        return "your trunk"
+    return f"your {'left' if side > 0 else 'right'} {_LIMB_WORDS[name.rsplit('_', 1)[0]]}"
+
+
 def _hint(r: BoneRange, error: float) -> str:
     if r.side == 0:
         lean = "left" if error > 0 else "right"  # positive = trunk leaning toward the person's left
@@ -375,8 +383,8 @@ def _hint(r: BoneRange, error: float) -> str:
         verb = "lower" if error > 0 else "raise"
     else:
         verb = "bring in" if error > 0 else "move out"
-    return (f"{verb} your {side} {word} by about {abs(error):.0f}° "
-            f"({r.name} at {r.center_deg + error:.0f}°, expected {r.low_deg:.0f}-{r.high_deg:.0f}°)")
+    return (f"{verb} your {side} {word} by about {abs(error):.0f}° (it is {r.center_deg + error:.0f}° out from "
+            f"straight down; the template's pose allows {r.low_deg:.0f}-{r.high_deg:.0f}°)")
 
 
 def match_pose(joints: Optional[Joints], ranges, *, params: PoseParams = PoseParams(),
@@ -442,7 +450,7 @@ def match_pose(joints: Optional[Joints], ranges, *, params: PoseParams = PosePar
         message = "cannot see " + ", ".join(f"{j} ({s})" for j, s in states.items()) + \
                   ": step fully into view, facing the camera"
     elif not math.isfinite(angles[worst]):
-        message = f"{worst} points at the camera: hold it sideways as the template shows"
+        message = f"{_bone_words(worst)} points at the camera: hold it sideways as the template shows"
     else:
         message = _hint(next(r for r in ranges if r.name == worst), errors[worst])
     return PoseMatch(False, angles, errors, worst, missing, message)

@@ -340,6 +340,40 @@ def shift_columns(image: np.ndarray, a: float, b: float, fill) -> np.ndarray:
     return out
 
 
+def _out_of_view_error(outside: int, color_shape: tuple) -> HumanModelError:
+    H, W = color_shape
+    return HumanModelError(f"the person reaches beyond the color image's border: {outside} body pixels map outside "
+                           f"the {W}x{H} color image; expected the whole person in view with background around "
+                           "them (if they were, the capture's calibration does not fit its cameras)")
+
+
+def check_person_in_color_view(capture: Capture) -> None:
+    """Refuse a capture whose body-mask pixels map outside the color image.
+
+    A person cut by the color image's border (or a calibration that maps
+    them off it) has an outline and a skeleton that are partly guessed, so
+    the pose and every later stage would judge the wrong thing; this test
+    runs first. Uses the same depth-to-color mapping as :func:`rough_mask`.
+
+    Raises
+    ------
+    HumanModelError
+        "the person reaches beyond the color image's border: N body pixels
+        map outside the W x H color image; ...".
+    """
+    body = np.asarray(capture.body_index, dtype=bool) & (capture.depth > 0)
+    if not body.any():
+        return  # an empty mask is the silhouette stage's error, with its own message
+    xy, _ = map_depth_to_color(capture, fallback_depth=float(np.median(capture.depth[body])) / 1000.0)
+    H, W = capture.color.shape[:2]
+    px, py = xy[..., 0][body], xy[..., 1][body]
+    ok = np.isfinite(px) & np.isfinite(py)
+    px, py = np.rint(px[ok]), np.rint(py[ok])
+    outside = int(np.count_nonzero((px < 0) | (px >= W) | (py < 0) | (py >= H)))
+    if outside > 0:
+        raise _out_of_view_error(outside, (H, W))
+
+
 def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True, max_shift: float = 10.0,
                shift_step: float = 0.5, second_person_fraction: float = 0.2, max_hole_fraction: float = 0.02,
                fill_radius: Optional[float] = None) -> RoughMask:
@@ -389,8 +423,7 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
     xy, z = map_depth_to_color(capture, fallback_depth=person_depth)
     mapped, depth, outside = splat_to_color(xy, z, body, (H, W), fill_radius=fill_radius)
     if outside > 0:
-        raise HumanModelError(f"the person touches the image border: {outside} body pixels map outside the "
-                              f"{W}x{H} color image; expected the whole person in view")
+        raise _out_of_view_error(outside, (H, W))
     person0 = clean_person(mapped, second_person_fraction=second_person_fraction,
                            max_hole_fraction=max_hole_fraction)
     cols = np.nonzero(person0.any(axis=0))[0]

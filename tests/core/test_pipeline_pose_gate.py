@@ -7,6 +7,7 @@ import pytest
 from humanmodel_addon.core import pipeline
 from humanmodel_addon.core.capture import Joints
 from humanmodel_addon.core.errors import HumanModelError
+from humanmodel_addon.core.evaluation import refusal_clarity
 from humanmodel_addon.core.pose import swing_limbs
 from humanmodel_addon.core.segmentation import PATH_NAMES, segment_contour
 from humanmodel_addon.core.skeleton import JOINT_NAMES
@@ -34,6 +35,26 @@ def test_pose_gate_refuses_arms_down_with_the_live_capture_hint(prepared, templa
     assert "is not in the template's pose" in message
     assert "raise your left arm by about 40°" in message or "raise your right arm by about 40°" in message
     _no_internal_names(message)
+    assert refusal_clarity(err.value) == (True, ""), message   # no bone identifiers either
+
+
+def test_a_person_beyond_the_color_image_is_refused_before_the_pose(prepared, template_capture):
+    # cut by the border (or a calibration that maps the person off the image): the skeleton is half guessed,
+    # so the capture is refused for being out of view, not for the pose that skeleton shows
+    capture, _ = template_capture
+    body = np.zeros_like(capture.body_index)
+    h, w = body.shape
+    body[h // 8:-h // 8, w // 3:-w // 3] = True
+    cal = capture.calibration
+    off = dataclasses.replace(cal, color=dataclasses.replace(cal.color, cx=cal.color.cx + 0.5 * cal.color.width))
+    arms_down = _posed(capture, prepared, {"upperarm_l": -40.0, "upperarm_r": -40.0})
+    cut = dataclasses.replace(arms_down, body_index=body, calibration=off)
+    with pytest.raises(HumanModelError, match="reaches beyond the color image's border") as err:
+        pipeline.run(cut, prepared, texture=False)
+    assert "calibration" in str(err.value) and refusal_clarity(err.value) == (True, "")
+    in_view = dataclasses.replace(arms_down, body_index=body)
+    with pytest.raises(HumanModelError, match="is not in the template's pose"):
+        pipeline.run(in_view, prepared, texture=False)
 
 
 def test_pose_gate_refuses_hands_together_at_the_chest(prepared, template_capture):
