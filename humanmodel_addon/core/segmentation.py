@@ -293,6 +293,14 @@ def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *,
             paths += [path[:c + 1], path[c:]]  # the corner point ends one path and starts the next
         else:
             paths.append(path)
+    crotch_y = points[corners["crotch"], 1]
+    for side in ("left", "right"):
+        if points[corners[f"{side}_armpit"], 1] >= crotch_y:  # image y grows downward
+            raise HumanModelError(
+                f"the {side} armpit would lie below the crotch on the person's outline: the outline of the {side} "
+                f"side is broken (part of the {side} leg or arm is missing from the silhouette, or the {side} arm "
+                f"touches the body); check that the whole person stands clear of the background and "
+                f"{POSE_ADVICE}")
     labels = np.full(len(points), -1, np.int8)
     for k, path in enumerate(paths):
         labels[path] = k

@@ -139,3 +139,22 @@ def test_a_hand_missing_from_the_contour_is_cut_at_its_wrist(template, anchors):
     seg = segment_contour(anchors.contour, joints)
     assert len(seg.paths) == 8 and all(len(p) for p in seg.paths)
     assert any("left hand" in w for w in seg.warnings)
+
+
+def test_an_armpit_below_the_crotch_is_a_clear_error(template, anchors, monkeypatch):
+    # A silhouette that lost the lower right leg leaves the right side's path short, and its corner is found
+    # down by the foot; the model built from that is wrecked, so the segmentation refuses instead.
+    from humanmodel_addon.core import segmentation
+
+    joints = _template_case(template, anchors)
+    real = segmentation.find_single_corner
+    calls = []
+
+    def corner_near_the_foot_on_the_right_side(path_points, **kw):
+        calls.append(1)
+        return 3 if len(calls) == 3 else real(path_points, **kw)
+
+    monkeypatch.setattr(segmentation, "find_single_corner", corner_near_the_foot_on_the_right_side)
+    with pytest.raises(HumanModelError, match="right armpit would lie below the crotch.*outline of the right side "
+                                              "is broken"):
+        segment_contour(anchors.contour, joints)
