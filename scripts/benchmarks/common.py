@@ -22,9 +22,9 @@ POPULATION_NOTE = (
     "`simulator.evaluation_params()` (`scripts/simulate.py --preset evaluation --seed "
     f"{PARTICIPANT_SEED}`): camera-like edges (1.5 px Blackman-Harris pixel filter), varying light, skin- and "
     "clothing-coloured background behind the hands and arms, more photographs, Kinect v1 / v2 / Azure depth as "
-    "the sensors make it, a misregistration per participant, statures 1.40-2.30 m, both sexes, measurement "
-    "targets and local offsets, heads not to the body's scale, a quarter without face tracking, cooperative "
-    f"poses. Tuning population (thresholds and defaults were chosen on it; not reported here): seed "
+    "the sensors make it, a misregistration per participant, statures 1.40-2.30 m spread evenly over both sexes, "
+    "measurement targets and local offsets, heads not to the body's scale, 3 of 10 without face tracking, "
+    f"cooperative poses (arms 20-60° from the body, elbows bent 0-50°). Tuning population (thresholds and defaults were chosen on it; not reported here): seed "
     f"{TUNING_SEED}, the default generator `SimulatorParams()` (`scripts/simulate.py --seed {TUNING_SEED}`).")
 
 
