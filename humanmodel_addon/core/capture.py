@@ -651,7 +651,7 @@ def validate_capture(capture: Capture, *, require: Sequence[str] = ("body_index"
             counts = {k: int(v.sum()) for k, v in edges.items()}
             if sum(counts.values()) > BORDER_TOLERANCE:
                 where = ", ".join(f"{n} on the {k} edge" for k, n in counts.items() if n)
-                errors.append(f"body_index: the person is cut by the image border ({where} pixels); the person must "
+                errors.append(f"the body mask: the person is cut by the image border ({where} pixels); the person must "
                               "stand fully inside the frame")
             without_depth = int((mask & ~depth_valid).sum())
             if without_depth > 0.5 * mask.sum():
