@@ -23,6 +23,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from .camera import project_points
 from .capture import Capture
 from .errors import HumanModelError
 
@@ -243,8 +244,7 @@ def find_regions(capture: Capture, *, params: PersonMaskParams = PersonMaskParam
         used = (joints.states != 0) & np.all(np.isfinite(joints.positions), axis=1) & (joints.positions[:, 2] > 0)
         if used.any():
             q = joints.positions[used]
-            joint_px = np.column_stack([np.rint(k.fx * q[:, 0] / q[:, 2] + k.cx),
-                                        np.rint(k.fy * q[:, 1] / q[:, 2] + k.cy)]).astype(int)
+            joint_px = np.rint(project_points(q, k.matrix())).astype(int)
     h = z.shape[0]
     tall = [lab for lab in range(1, count) if stats[lab, cv2.CC_STAT_HEIGHT] >= params.min_height_fraction * h]
     regions = [_measure(lab, labels, stats, pts, plane, joint_px, params, z.shape) for lab in tall]

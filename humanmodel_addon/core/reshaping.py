@@ -320,7 +320,7 @@ def color_frame_joints(capture: Capture, shift_line: tuple | None = None) -> np.
     p = p.copy()
     if shift_line is not None and any(shift_line):
         k = cal.color
-        x = k.fx * p[:, 0] / p[:, 2] + k.cx
+        x = project_points(p, k.matrix())[:, 0]   # the pinhole column, as eq. 5.1 measures the shift
         p[:, 0] -= (shift_line[0] + shift_line[1] * x) * p[:, 2] / k.fx
     p[capture.joints.states == NOT_TRACKED] = np.nan
     return p

@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from .camera import back_project, project_points
 from .capture import Capture
 from .errors import HumanModelError
 
@@ -105,26 +106,13 @@ def map_depth_to_color(capture: Capture, *, fallback_depth: Optional[float] = No
     mapped = valid if fallback_depth is None else np.ones_like(valid)
     depth_m = np.where(valid, depth_m, fallback_depth if fallback_depth is not None else np.nan)
     vs, us = np.nonzero(mapped)
-    if any(cal.depth.distortion):
-        pix = np.stack([us, vs], axis=1).astype(np.float64).reshape(-1, 1, 2)
-        norm = cv2.undistortPoints(pix, cal.depth.matrix(), np.asarray(cal.depth.distortion, np.float64))
-        norm = norm.reshape(-1, 2)
-    else:
-        norm = np.stack([(us - cal.depth.cx) / cal.depth.fx, (vs - cal.depth.cy) / cal.depth.fy], axis=1)
     zd = depth_m[vs, us]
-    pts_d = np.column_stack([norm * zd[:, None], zd])
+    pts_d = back_project(np.stack([us, vs], axis=1), zd, cal.depth.matrix(), cal.depth.distortion)
     pts_c = pts_d @ np.asarray(cal.rotation, np.float64).T + np.asarray(cal.translation, np.float64)
     in_front = pts_c[:, 2] > 1e-6
-    front = pts_c[in_front]
-    if any(cal.color.distortion):
-        proj, _ = cv2.projectPoints(front.reshape(-1, 1, 3), np.zeros(3), np.zeros(3),
-                                    cal.color.matrix(), np.asarray(cal.color.distortion, np.float64))
-    else:
-        proj = np.stack([front[:, 0] / front[:, 2] * cal.color.fx + cal.color.cx,
-                         front[:, 1] / front[:, 2] * cal.color.fy + cal.color.cy], axis=1)
     xy = np.full((h, w, 2), np.nan)
     z = np.full((h, w), np.nan)
-    xy[vs[in_front], us[in_front]] = proj.reshape(-1, 2)
+    xy[vs[in_front], us[in_front]] = project_points(pts_c[in_front], cal.color.matrix(), cal.color.distortion)
     z[vs[in_front], us[in_front]] = pts_c[in_front, 2]
     z[~valid] = np.nan
     return xy, z

@@ -23,6 +23,7 @@ import cv2
 import numpy as np
 
 from . import contour as _contour
+from .camera import depth_points_to_color
 from .capture import NOT_TRACKED, Capture
 from .errors import HumanModelError
 from .matting import global_sampling_matting
@@ -407,12 +408,11 @@ def project_head(capture: Capture) -> tuple[Optional[np.ndarray], Optional[float
     idx = JOINT_NAMES.index("Head")
     if joints.states[idx] == NOT_TRACKED:
         return None, None
-    p = np.asarray(cal.rotation, np.float64) @ joints.positions[idx] + np.asarray(cal.translation, np.float64)
-    if p[2] <= 1e-6:
+    try:
+        xy, z = depth_points_to_color(joints.positions[idx:idx + 1], cal)
+    except HumanModelError:  # the head joint behind the color camera: no head guide
         return None, None
-    xy, _ = cv2.projectPoints(p.reshape(1, 1, 3), np.zeros(3), np.zeros(3), cal.color.matrix(),
-                              np.asarray(cal.color.distortion, np.float64))
-    return xy.reshape(2).astype(np.float64), float(p[2])
+    return xy[0], float(z[0])
 
 
 def contour_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = SilhouetteParams(),

@@ -61,6 +61,7 @@ import math
 import cv2
 import numpy as np
 
+from .camera import back_project
 from .capture import INFERRED, TRACKED, Capture, Joints
 from .errors import HumanModelError
 from .skeleton import JOINT_NAMES
@@ -344,7 +345,7 @@ def _body_cloud(capture: Capture, params: SkeletonEstimateParams) -> np.ndarray:
     near = np.abs(z - np.median(z)) < params.depth_gate_m
     xs, ys, z = xs[near], ys[near], z[near]
     # Back-projection through the depth camera's pinhole (x right, y down, z forward).
-    return np.stack([(xs - k.cx) / k.fx * z, (ys - k.cy) / k.fy * z, z], axis=1)
+    return back_project(np.stack([xs, ys], axis=1), z, k.matrix())
 
 
 def _upright_frame(cloud: np.ndarray, params: SkeletonEstimateParams) -> tuple[np.ndarray, np.ndarray]:

@@ -34,6 +34,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
+from ..core.camera import project_points
 from ..core.capture import TRACKED, Joints
 from ..core.capture_session import Frame
 from ..core.errors import HumanModelError
@@ -143,7 +144,7 @@ class SimulatorRenderer:
         cal = self.true_calibration
         self._vert_color = self.truth.vertices_camera
         self._vert_depth = (self._vert_color - cal.translation) @ cal.rotation  # P_d = R^T (P_c - T)
-        self._settled_xy = self._project(self._vert_color, cal.color)
+        self._settled_xy = project_points(self._vert_color, cal.color.matrix())
         w = self.template.weight_matrix()
         self._arm_weight = {}
         for side in ("l", "r"):
@@ -158,11 +159,6 @@ class SimulatorRenderer:
         self._depth_bg = cv2.inpaint(self.capture.depth, body, 5, cv2.INPAINT_TELEA)
         self._upright_joints = camera_to_upright(self.truth.joints, pitch_deg=self.pitch_deg)
         self._upright_tracked = camera_to_upright(self.capture.joints.positions, pitch_deg=self.pitch_deg)
-
-    @staticmethod
-    def _project(points, k):
-        z = points[:, 2]
-        return np.stack([k.fx * points[:, 0] / z + k.cx, k.fy * points[:, 1] / z + k.cy], axis=1)
 
     @property
     def calibration(self):
@@ -197,7 +193,7 @@ class SimulatorRenderer:
 
         k = self.true_calibration.color
         moved = self._move_vertices(self._vert_color, offset_m, arm_deg)
-        r = rasterize(self._project(moved, k), moved[:, 2], self.triangles, width=k.width, height=k.height)
+        r = rasterize(project_points(moved, k.matrix()), moved[:, 2], self.triangles, width=k.width, height=k.height)
         hit = r.covered
         src = r.interpolate(self._settled_xy)[hit].astype(np.float32)
         looked_up = cv2.remap(np.ascontiguousarray(self.capture.color), src[:, None, 0], src[:, None, 1],
@@ -214,7 +210,7 @@ class SimulatorRenderer:
 
         k = self.true_calibration.depth
         moved = self._move_vertices(self._vert_depth, offset_m, arm_deg)
-        r = rasterize(self._project(moved, k), moved[:, 2], self.triangles, width=k.width, height=k.height)
+        r = rasterize(project_points(moved, k.matrix()), moved[:, 2], self.triangles, width=k.width, height=k.height)
         hit = r.covered
         depth = self._depth_bg.copy()
         depth[hit] = np.clip(np.round(r.depth[hit] * 1000.0), 0, 65535).astype(np.uint16)

@@ -1,7 +1,8 @@
 """The simulated Kinect v1 camera pair: calibration, placement and the depth→color misregistration.
 
 Intrinsics and the depth→color transform are Nicolas Burrus's widely reused
-Kinect v1 calibration (technical notes §5.2). Lens distortion is ignored
+Kinect v1 calibration (technical notes §5.2; ``calibrations.KINECT_V1_BURRUS``,
+the one table of it). Lens distortion is ignored
 consistently: the images are rendered with ideal pinholes and the capture
 reports zero distortion, so undistortion is a no-op for every later stage.
 
@@ -22,28 +23,23 @@ import dataclasses
 
 import numpy as np
 
+from ..calibrations import KINECT_V1_BURRUS
+from ..camera import back_project, project_points
 from ..capture import Calibration, Intrinsics
 
 #: Image size of both Kinect v1 streams used here.
 KINECT_SIZE = (640, 480)
 
-#: Burrus's depth (IR) camera intrinsics: fx, fy, cx, cy (pixels).
-BURRUS_DEPTH = (594.21434211923247, 591.04053696870778, 339.30780975300314, 242.73913761751615)
-#: Burrus's color camera intrinsics: fx, fy, cx, cy (pixels).
-BURRUS_COLOR = (529.21508098293293, 525.56393630057437, 328.94272028759258, 267.48068171871557)
-#: Burrus's depth→color rotation (P_c = R P_d + T).
-BURRUS_R = np.array([[0.99984628826577793, 0.0012635359098409581, -0.017487233004436643],
-                     [-0.0014779096108364480, 0.99992385683542895, -0.012251380107679535],
-                     [0.017470421412464927, 0.012275341476520762, 0.99977202419716948]])
-#: Burrus's depth→color translation, metres.
-BURRUS_T = np.array([0.019985242312092553, -0.00074423738761617583, -0.010916736334336222])
+#: The simulated images are rendered through ideal pinholes.
+NO_DISTORTION = (0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def burrus_calibration() -> Calibration:
-    """The reported (nominal) Kinect v1 calibration, without distortion."""
-    w, h = KINECT_SIZE
-    return Calibration(color=Intrinsics(*BURRUS_COLOR, w, h), depth=Intrinsics(*BURRUS_DEPTH, w, h),
-                       rotation=BURRUS_R.copy(), translation=BURRUS_T.copy())
+    """The reported (nominal) Kinect v1 calibration: Burrus's (``calibrations.KINECT_V1_BURRUS``) without distortion."""
+    c = KINECT_V1_BURRUS
+    return Calibration(color=dataclasses.replace(c.color, distortion=NO_DISTORTION),
+                       depth=dataclasses.replace(c.depth, distortion=NO_DISTORTION),
+                       rotation=np.array(c.rotation, np.float64), translation=np.array(c.translation, np.float64))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,10 +137,8 @@ def template_to_camera(points: np.ndarray, placement: CameraPlacement) -> np.nda
 
 
 def project(points_cam: np.ndarray, k: Intrinsics) -> np.ndarray:
-    """Ideal pinhole projection: (N, 3) camera-frame metres -> (N, 2) (x, y) pixels."""
-    p = np.asarray(points_cam, np.float64)
-    z = p[:, 2]
-    return np.stack([k.fx * p[:, 0] / z + k.cx, k.fy * p[:, 1] / z + k.cy], axis=1)
+    """Ideal pinhole projection (``camera.project_points``): (N, 3) camera-frame metres -> (N, 2) (x, y) pixels."""
+    return project_points(points_cam, k.matrix())
 
 
 def depth_to_color_pixels(depth_mm: np.ndarray, cal: Calibration) -> np.ndarray:
@@ -164,8 +158,7 @@ def depth_to_color_pixels(depth_mm: np.ndarray, cal: Calibration) -> np.ndarray:
     h, w = depth_mm.shape
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
     z = depth_mm.astype(np.float64) / 1000.0
-    kd = cal.depth
-    p = np.stack([(xs - kd.cx) * z / kd.fx, (ys - kd.cy) * z / kd.fy, z], axis=-1).reshape(-1, 3)
+    p = back_project(np.stack([xs.ravel(), ys.ravel()], axis=1), z.ravel(), cal.depth.matrix())
     pc = p @ cal.rotation.T + cal.translation
     with np.errstate(divide="ignore", invalid="ignore"):
         uv = project(pc, cal.color).reshape(h, w, 2)
