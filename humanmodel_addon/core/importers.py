@@ -40,9 +40,12 @@ from typing import Optional, Union
 import cv2
 import numpy as np
 
+from . import user_files
 from .calibrations import KINECT_V1_BURRUS, nominal_calibration
+from .camera import project_points
 from .capture import (MAX_IMAGE_SIDE, Calibration, Capture, Face, Intrinsics, Joints,
                       joints_from_kinect_skeleton_space, validate_capture)
+from .capture_folder import PNG_SIGNATURE
 from .errors import HumanModelError
 
 #: ``KINECT_V1_BURRUS`` (from :mod:`.calibrations`) is the default for fakenect recordings, whose depth is
@@ -99,27 +102,16 @@ def _pick(items: list, frame: int, what: str):
     return items[frame]
 
 
-def _is_file(path: pathlib.Path, what: str) -> bool:
-    """``path.is_file()``, with an OS error (a name too long for the file system, no permission) as a domain error."""
-    try:
-        return path.is_file()
-    except (OSError, ValueError) as err:
-        raise HumanModelError(f"{str(path)[:200]}: cannot be opened ({getattr(err, 'strerror', None) or err}); "
-                              f"expected the {what}") from None
+#: The largest recording file read whole (an image or an index), bytes: an uncompressed 16-bit RGB image of
+#: the largest accepted side, plus room for a container's other chunks. A larger file is refused unread.
+MAX_FILE_BYTES = MAX_IMAGE_SIDE * MAX_IMAGE_SIDE * 6 + (16 << 20)
 
 
-def _read_bytes(path: pathlib.Path, what: str, *, limit: Optional[int] = None) -> bytes:
-    """The file's bytes (its first ``limit`` bytes when given); a missing or unreadable file is a domain error."""
-    if not _is_file(path, what):
+def _read_bytes(path: pathlib.Path, what: str) -> bytes:
+    """The file's bytes; a missing, unreadable or oversized file is a domain error (``user_files``)."""
+    if not user_files.is_file(path, f"the {what}"):
         raise HumanModelError(f"{path}: missing; expected the {what}")
-    try:
-        with open(path, "rb") as f:
-            return f.read() if limit is None else f.read(limit)
-    except OSError as err:
-        raise HumanModelError(f"{path}: cannot be read ({err.strerror or err}); expected the {what}") from None
-
-
-_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+    return user_files.read_bytes(path, max_bytes=MAX_FILE_BYTES, expected=f"the {what}")
 
 
 def image_header_size(head: bytes) -> Optional[tuple[int, int]]:
@@ -130,7 +122,7 @@ def image_header_size(head: bytes) -> Optional[tuple[int, int]]:
     width, height). JPEG: the first start-of-frame marker (SOF0..SOF15 but DHT,
     JPG and DAC), height then width.
     """
-    if head.startswith(_PNG_SIGNATURE) and len(head) >= 24 and head[12:16] == b"IHDR":
+    if head.startswith(PNG_SIGNATURE) and len(head) >= 24 and head[12:16] == b"IHDR":
         return struct.unpack(">II", head[16:24])
     if head.startswith(b"\xff\xd8"):
         pos = 2
@@ -678,8 +670,7 @@ def skeleton_side_problem(capture: Capture) -> Optional[str]:
     k = cal.depth
 
     def hits(p):
-        u = np.rint(k.fx * p[:, 0] / p[:, 2] + k.cx).astype(int)
-        v = np.rint(k.fy * p[:, 1] / p[:, 2] + k.cy).astype(int)
+        u, v = np.rint(project_points(p, k.matrix())).astype(int).T
         inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
         return int(grown[v[inside], u[inside]].sum())
 
@@ -711,7 +702,7 @@ def _load_npy(value, what: str):
     if not isinstance(value, (str, pathlib.Path)):
         return value
     path = pathlib.Path(value)
-    if not _is_file(path, f".npy array of {what}"):
+    if not user_files.is_file(path, f"the .npy array of {what}"):
         raise HumanModelError(f"{path}: missing; expected a .npy array of {what}")
     try:
         return np.load(path, allow_pickle=False)

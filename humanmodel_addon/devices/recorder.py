@@ -1,4 +1,4 @@
-"""Save the session's captures as capture folders (``core.capture.save_capture``).
+"""Save the session's captures as capture folders (``core.capture_folder.save_capture``).
 
 A :class:`CaptureRecorder` owns one root folder and writes each capture into a
 new, uniquely named subfolder (``capture-YYYYmmdd-HHMMSS``, then ``-2``, ``-3``
@@ -12,7 +12,8 @@ import pathlib
 import re
 from typing import Optional
 
-from ..core.capture import Capture, save_capture
+from ..core.capture import Capture
+from ..core.capture_folder import save_capture
 from ..core.errors import HumanModelError
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9._-]+$")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import pathlib
 from typing import Optional
 
-from ..core.capture import JSON_FILE, load_capture
+from ..core.capture_folder import JSON_FILE, load_capture
 from ..core.capture_session import Frame
 from ..core.errors import HumanModelError
 from ..core.importers import associate_timestamps, import_fakenect, import_tum, read_fakenect_index, read_tum_index

@@ -48,7 +48,7 @@ import json, sys, time
 t0 = time.perf_counter()
 sys.path.insert(0, sys.argv[1])
 from humanmodel_addon.core import pipeline
-from humanmodel_addon.core.capture import load_capture
+from humanmodel_addon.core.capture_folder import load_capture
 t_import = time.perf_counter()
 prep = pipeline.prepare_template(cache_dir=sys.argv[2])
 t_prep = time.perf_counter()
@@ -85,7 +85,7 @@ def _warm(ctx, people) -> list[dict]:
 
 
 def _fresh(ctx, people) -> list[dict]:
-    from humanmodel_addon.core.capture import save_capture
+    from humanmodel_addon.core.capture_folder import save_capture
 
     cache = ctx.repo_root / ".cache" / "encodings"
     prepared(ctx)  # the cache on disk is warm

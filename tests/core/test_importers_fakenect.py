@@ -172,5 +172,5 @@ def test_importers_fakenect_absurd_file_names_name_the_index(tmp_path):
             import_fakenect(folder)
     # a name the file system cannot hold (over 255 bytes), within the index's limits, is a domain error too
     from humanmodel_addon.core.importers import _read_bytes
-    with pytest.raises(HumanModelError, match="cannot be opened|missing"):
+    with pytest.raises(HumanModelError, match="longer than the file system allows|missing"):
         _read_bytes(folder / ("x" * 300), "fakenect depth")
