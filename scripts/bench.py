@@ -3,15 +3,13 @@
 Usage: ``python scripts/bench.py --out out/bench [--only corners,mean_value] [--population tuning]``.
 Every section measures the evaluation population (``benchmarks/common.py``); ``--population tuning``
 measures the population thresholds and defaults are chosen on instead.
-Sections are the modules of ``scripts/benchmarks`` listed in ``SECTIONS``; a
-section whose stage does not exist yet is skipped with a note.
+Sections are the modules of ``scripts/benchmarks`` listed in ``SECTIONS``.
 """
 from __future__ import annotations
 
 import argparse
 import datetime
 import importlib
-import importlib.util
 import json
 import pathlib
 import sys
@@ -102,9 +100,6 @@ def main(argv: list[str] | None = None) -> int:
           f"{report['population']['note']}\n"]
     failed = False
     for name in wanted:
-        if importlib.util.find_spec(f"benchmarks.{name}") is None:
-            md.append(f"\n## {name}\n\nnot built yet\n")
-            continue
         print(f"[bench] {name} ...", flush=True)
         t0 = time.perf_counter()
         try:

@@ -7,7 +7,8 @@
   ``n_t``, the number of pixels inside the real contour.
 - Alpha-matte SAD and MSE over the trimap's unknown region (technical notes §4.3).
 - Corner-finding accuracy (§4.4.1) lives in :mod:`.evaluation_corners` and is
-  re-exported here when that module is present.
+  re-exported here (``CornerMatch``, ``CornerAccuracy``, ``match_corners``,
+  ``corner_accuracy``), so every metric can be imported from one place.
 
 Pixel convention: OpenCV ``(x, y)``, origin top-left, y down; masks are
 ``(H, W) bool`` indexed ``[row, column]``.
@@ -20,6 +21,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .errors import HumanModelError
+from .evaluation_corners import CornerAccuracy, CornerMatch, corner_accuracy, match_corners  # noqa: F401 (re-exported)
 
 #: Trimap value of the unknown region (0 = background, 255 = foreground).
 TRIMAP_UNKNOWN = 128
@@ -228,15 +230,6 @@ def alpha_errors(alpha, true_alpha, trimap) -> dict:
         raise HumanModelError(f"trimap has no unknown pixels (value {TRIMAP_UNKNOWN}): nothing to evaluate")
     diff = a[unknown] - t[unknown]
     return {"sad": float(np.abs(diff).sum() / SAD_SCALE), "mse": float((diff ** 2).sum() / n), "n_unknown": n}
-
-
-# Corner-finding accuracy (§4.4.1): correct-corners and all-or-nothing accuracy, written in
-# evaluation_corners.py by the corner-finding stage; re-exported here so every metric has one home.
-try:
-    from .evaluation_corners import *  # noqa: F401,F403  (its __all__: match_corners, corner_accuracy, ...)
-except ModuleNotFoundError as err:  # only a missing module is tolerated, never a broken one
-    if err.name != f"{__package__}.evaluation_corners":
-        raise
 
 
 def model_coverage(vertices_camera, triangles, intrinsics, *, supersample: int = 4) -> np.ndarray:

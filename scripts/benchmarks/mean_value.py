@@ -37,29 +37,15 @@ DISSERTATION_PARTICIPANTS = 3
 
 
 def template_anchors(repo_root, V, counts, corners):
-    """Anchor indices and where they came from."""
+    """Anchor indices (the shipped template's edge and end anchors) and where they came from."""
     path = repo_root / "templates" / "human_template.anchors.npz"
-    if path.exists():
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                keys = [k for k in z.files if (k.startswith("edge_") and not k.startswith("edge_contour"))
-                        or k.startswith("end_")]
-                idx = np.unique(np.concatenate([z[k] for k in keys])) if keys else None
-            if idx is not None and idx.size >= 3 and idx.max() < V.shape[0]:
-                return idx.astype(np.int64), f"templates/human_template.anchors.npz ({len(keys)} edge/end groups)"
-        except (OSError, ValueError, KeyError):
-            pass
-    # Fallback: outline seen from -Y (extreme x per height slice) plus head, hands, feet by position.
-    z = V[:, 2]
-    h = z.max() - z.min()
-    slices = np.floor((z - z.min()) / (h / 120)).astype(int)
-    outline = []
-    for s in np.unique(slices):
-        m = np.nonzero(slices == s)[0]
-        outline += [m[np.argmin(V[m, 0])], m[np.argmax(V[m, 0])]]
-    ends = np.nonzero((z > z.min() + 0.88 * h) | (z < z.min() + 0.05 * h)
-                      | (np.abs(V[:, 0]) > 0.9 * np.abs(V[:, 0]).max()))[0]
-    return np.unique(np.concatenate([outline, ends])), "chosen by the benchmark (silhouette + head/hands/feet)"
+    with np.load(path, allow_pickle=False) as z:
+        keys = [k for k in z.files if (k.startswith("edge_") and not k.startswith("edge_contour"))
+                or k.startswith("end_")]
+        idx = np.unique(np.concatenate([z[k] for k in keys]))
+    if idx.size < 3 or idx.max() >= V.shape[0]:
+        raise ValueError(f"{path}: its anchors do not fit the template's {V.shape[0]} vertices")
+    return idx.astype(np.int64), f"templates/human_template.anchors.npz ({len(keys)} edge/end groups)"
 
 
 def pseudo_participants(V, anchors, *, seed=PARTICIPANT_SEED, count=PARTICIPANT_COUNT):
@@ -107,10 +93,8 @@ def _peer_arap(V, tris, anchors, targets):
 
 def reshaping_targets(ctx, anchors):
     """The benchmark participants' anchor targets from the reshaping stage (ours), when they match these anchors."""
-    try:
-        from benchmarks.runs import prepared, results
-    except ImportError:
-        return [], ""
+    from benchmarks.runs import prepared, results
+
     if not np.array_equal(np.unique(anchors), prepared(ctx).encoding.anchor_indices):
         return [], ""
     people = [(f"participant {i + 1} (reshaping targets)", res.reshape.anchor_targets)

@@ -40,17 +40,16 @@ noise). Mean absolute error per channel, 0..255.
 """
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import cv2
 import numpy as np
 
+from benchmarks import runs
 from benchmarks.common import Section, md_table
 from benchmarks.population import participants
 
 from humanmodel_addon.core import evaluation, texture
-from humanmodel_addon.core.errors import HumanModelError
 from humanmodel_addon.core.raster import quads_to_triangles, rasterize
 
 SIZE = 2048
@@ -64,34 +63,11 @@ LABELS = {"ours": "ours", "kraevoy": "Kraevoy", "truth": "ours + true contour"}
 
 
 # --------------------------------------------------------------------------------------------------
-# pipeline runs (shared with other sections when benchmarks/runs.py exists)
+# pipeline runs (shared with the other sections, benchmarks/runs.py)
 
 def _results(ctx, mode):
-    try:
-        from benchmarks import runs
-    except ImportError:
-        runs = None
-    if runs is not None and mode in getattr(runs, "MODES", ()):
-        return runs.results(ctx, mode), runs.prepared(ctx)
-
-    def build():
-        from humanmodel_addon.core import pipeline, reshaping
-
-        prep = ctx.cached("prepared_texture", lambda: pipeline.prepare_template(
-            cache_dir=ctx.repo_root / ".cache" / "encodings"))
-        params = pipeline.PipelineParams()
-        if mode == "kraevoy":
-            params = dataclasses.replace(params, reshape=reshaping.ReshapeParams(mode="kraevoy"))
-        out = []
-        for capture, truth in participants(ctx):
-            try:
-                out.append(pipeline.run(capture, prep, params=params,
-                                        contour=truth.contour if mode == "truth" else None, texture=False))
-            except HumanModelError as err:
-                out.append(err)
-        return out, prep
-
-    return ctx.cached(f"texture_runs:{mode}", build)
+    """Per participant the run of ``mode`` (``runs.MODES``) without texture, and the prepared template."""
+    return runs.results(ctx, mode), runs.prepared(ctx)
 
 
 # --------------------------------------------------------------------------------------------------

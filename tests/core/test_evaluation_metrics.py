@@ -156,7 +156,8 @@ def test_evaluation_alpha_errors_refuse_bad_input():
 
 
 def test_evaluation_reexports_corner_accuracy():
-    corners = pytest.importorskip("humanmodel_addon.core.evaluation_corners")
+    from humanmodel_addon.core import evaluation_corners as corners
+
     assert {"corner_accuracy", "match_corners"} <= set(corners.__all__)
     for name in corners.__all__:
         assert getattr(evaluation, name) is getattr(corners, name)
