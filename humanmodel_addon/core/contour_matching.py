@@ -54,6 +54,20 @@ class MatchingParams:
     pin_ends : bool
         Start at the first anchor and end at the last (the segmentation's path
         ends are landmarks). False for a free start and end.
+    pin_part_ends : bool
+        With ``pin_ends``, also pin the path ends that are an end part's cut
+        (the neck, wrists and ankles) rather than a corner (armpits, crotch).
+        The segmentation cuts a part off by a half-disk about a sensor joint,
+        whose edge runs nearly along the shoulders' and ankles' outline, so
+        where that cut falls on the participant and on the template differs by
+        centimetres (up to 10 cm on the committed sample's left shoulder and
+        right ankle): pinned, the template's first anchors were squeezed onto
+        the participant's first contour points, which stretched the mesh
+        between them and the rigid end part (the spikes and flipped faces of
+        issue 20) and pulled the shoulder joint down the arm. False (the
+        default) lets the HMM start and end such a path at whichever anchors
+        fit; the anchors left over keep the offset of their nearest matched
+        neighbour (:func:`anchor_targets_2d`).
     proximity_unit : {"interval", "shoulder"}
         The length that normalises ``d_P`` (see the module docstring):
         the contour's resampling interval, or the template's shoulder width
@@ -67,6 +81,7 @@ class MatchingParams:
     sigma_c: float = 0.05
     max_skip: int = 6
     pin_ends: bool = True
+    pin_part_ends: bool = False
     proximity_unit: str = "interval"
     proximity_scale: float = 1.0
 
@@ -136,7 +151,8 @@ def log_transition(anchors: np.ndarray, step_lengths: np.ndarray, params: Matchi
     return np.where(np.isnan(out), -np.inf, out)
 
 
-def viterbi(log_e: np.ndarray, log_t: np.ndarray, *, pin_ends: bool = True) -> tuple[np.ndarray, float]:
+def viterbi(log_e: np.ndarray, log_t: np.ndarray, *, pin_ends: bool = True, pin_start: bool | None = None,
+            pin_end: bool | None = None) -> tuple[np.ndarray, float]:
     """Most likely monotone state sequence.
 
     Parameters
@@ -147,6 +163,8 @@ def viterbi(log_e: np.ndarray, log_t: np.ndarray, *, pin_ends: bool = True) -> t
         Banded log transitions (state i to i + s, s < k).
     pin_ends : bool
         Start in state 0 and end in state n - 1.
+    pin_start, pin_end : bool, optional
+        Pin only one end (each defaults to ``pin_ends``).
 
     Returns
     -------
@@ -155,8 +173,10 @@ def viterbi(log_e: np.ndarray, log_t: np.ndarray, *, pin_ends: bool = True) -> t
     """
     m, n = log_e.shape
     k = log_t.shape[2] if m > 1 else 1
+    pin_start = pin_ends if pin_start is None else pin_start
+    pin_end = pin_ends if pin_end is None else pin_end
     score = np.full(n, -np.inf)
-    if pin_ends:
+    if pin_start:
         score[0] = log_e[0, 0]
     else:
         score = log_e[0].copy()
@@ -170,7 +190,7 @@ def viterbi(log_e: np.ndarray, log_t: np.ndarray, *, pin_ends: bool = True) -> t
         best = np.argmax(cand, axis=0)
         score = cand[best, np.arange(n)] + log_e[t]
         back[t] = np.arange(n) - best
-    end = n - 1 if pin_ends else int(np.argmax(score))
+    end = n - 1 if pin_end else int(np.argmax(score))
     if not np.isfinite(score[end]):
         raise HumanModelError(f"no monotone match of {m} contour points to {n} anchors exists; expected at least "
                               "as many points as anchors and steps within the transition band")
@@ -200,8 +220,14 @@ def one_to_one(states: np.ndarray, log_e: np.ndarray) -> np.ndarray:
 
 
 def match_path(points: np.ndarray, point_normals: np.ndarray, anchors: np.ndarray, anchor_normals: np.ndarray,
-               *, unit: float, params: MatchingParams = MatchingParams()) -> PathMatch:
+               *, unit: float, params: MatchingParams = MatchingParams(),
+               corner_ends: tuple[bool, bool] = (True, True)) -> PathMatch:
     """Match one ordered contour path to one ordered anchor set (§3.4).
+
+    ``corner_ends`` says which of the path's (start, end) is a corner (armpit,
+    crotch); the others are end-part cuts, pinned only with
+    ``params.pin_part_ends`` (see :class:`MatchingParams`). Use
+    :func:`path_corner_ends` for the segmentation's eight paths.
 
     Raises
     ------
@@ -219,7 +245,8 @@ def match_path(points: np.ndarray, point_normals: np.ndarray, anchors: np.ndarra
     log_e = log_emission(points, point_normals, anchors, anchor_normals, unit, params)
     steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
     log_t = log_transition(anchors, steps, params)
-    states, logp = viterbi(log_e, log_t, pin_ends=params.pin_ends)
+    pin = [params.pin_ends and (corner or params.pin_part_ends) for corner in corner_ends]
+    states, logp = viterbi(log_e, log_t, pin_start=pin[0], pin_end=pin[1])
     return PathMatch(states=states, point_of_anchor=one_to_one(states, log_e), log_probability=logp)
 
 
@@ -260,9 +287,32 @@ def match_spacing_path(points: np.ndarray, normals: np.ndarray, anchors: np.ndar
     return resample_path(points, normals, count)
 
 
-def anchor_targets_2d(points: np.ndarray, match: PathMatch) -> np.ndarray:
+def path_corner_ends(path_name: str) -> tuple[bool, bool]:
+    """Whether a segmentation path (``segmentation.PATH_NAMES``) starts / ends at a corner (armpit or crotch)."""
+    start, end = path_name.split("_to_")
+    return tuple(any(c in part for c in ("armpit", "crotch")) for part in (start, end))
+
+
+def anchor_targets_2d(points: np.ndarray, match: PathMatch, anchors: np.ndarray | None = None, *,
+                      outline: np.ndarray | None = None) -> np.ndarray:
     """Image target of every anchor of the set: its matched point, or for an anchor
     that kept no point, the contour interpolated between its matched neighbours.
+
+    Parameters
+    ----------
+    points : (m, 2) float64
+        The path's contour points, pixels.
+    match : PathMatch
+    anchors : (n, 2) float64, optional
+        The projected anchors. Given, the anchors before the first matched one
+        and after the last (left over by a free path end) move by the image
+        offset of that nearest matched anchor, so they keep their spacing
+        instead of all landing on the end point.
+    outline : (K, 2) float64, optional
+        The participant's whole contour (all paths and the end parts): with
+        ``anchors``, those left-over anchors then go to its point nearest
+        that offset position, so they stay on the outline (beyond the path's
+        end they land on the neck, wrist or ankle the path was cut from).
 
     Returns
     -------
@@ -275,4 +325,16 @@ def anchor_targets_2d(points: np.ndarray, match: PathMatch) -> np.ndarray:
     lo = np.floor(param).astype(np.int64)
     hi = np.minimum(lo + 1, len(points) - 1)
     f = (param - lo)[:, None]
-    return (1 - f) * points[lo] + f * points[hi]
+    out = (1 - f) * points[lo] + f * points[hi]
+    if anchors is not None and len(matched):
+        anchors = np.asarray(anchors, np.float64)
+        first, last = matched[0], matched[-1]
+        out[:first] = anchors[:first] + (out[first] - anchors[first])
+        out[last + 1:] = anchors[last + 1:] + (out[last] - anchors[last])
+        if outline is not None and (first > 0 or last < n - 1):
+            from scipy.spatial import cKDTree
+
+            left = np.r_[np.arange(first), np.arange(last + 1, n)]
+            _, nearest = cKDTree(np.asarray(outline, np.float64)).query(out[left])
+            out[left] = np.asarray(outline, np.float64)[nearest]
+    return out

@@ -63,12 +63,13 @@ from .contour_joints import ContourJoints, ContourJointsParams, fit_contour_join
 from .depth_joints import DepthJointsParams, joint_depth_offsets
 from .depth_surface import (DepthSurface, DepthSurfaceParams, fit_depth_surface, mesh_laplacian, move_along_rays,
                             rigid_groups_basis)
-from .contour_matching import MatchingParams, anchor_targets_2d, match_path, match_spacing_path
+from .contour_matching import (MatchingParams, anchor_targets_2d, match_path, match_spacing_path,
+                               path_corner_ends)
 from .errors import HumanModelError
 from .mean_value.decoding import similarity_fit
 from .mesh import vertex_normals
 from .raster import quads_to_triangles
-from .segmentation import Segmentation, SegmentationParams, pixel_scale, segment_contour
+from .segmentation import PATH_NAMES, Segmentation, SegmentationParams, pixel_scale, segment_contour
 from .skeleton import JOINT_NAMES
 from .template import Template, mesh_hash, pose_transforms, shortest_arc_rotation, skin
 
@@ -751,13 +752,14 @@ def match_anchors(template: Template, anchors: Anchors, capture: Capture, contou
     anchor_xy, target_xy, matched = [], [], []
     match_params = params.matching if params.mode == "segmented" else dataclasses.replace(params.matching,
                                                                                           pin_ends=False)
-    for vids, (pts, nrm) in zip(sets, paths):
+    for k, (vids, (pts, nrm)) in enumerate(zip(sets, paths)):
         a_xy = xy_all[vids]
         if params.match_anchor_spacing:
             pts, nrm = match_spacing_path(pts, nrm, a_xy)
-        m = match_path(pts, nrm, a_xy, normals_cam[vids], unit=unit, params=match_params)
+        corner_ends = path_corner_ends(PATH_NAMES[k]) if seg is not None else (False, False)
+        m = match_path(pts, nrm, a_xy, normals_cam[vids], unit=unit, params=match_params, corner_ends=corner_ends)
         anchor_xy.append(a_xy)
-        target_xy.append(anchor_targets_2d(pts, m))
+        target_xy.append(anchor_targets_2d(pts, m, a_xy, outline=None if seg is None else seg.points))
         matched.append(m.point_of_anchor >= 0)
     return Matches(sets=tuple(sets), anchor_xy=tuple(anchor_xy), target_xy=tuple(target_xy), matched=tuple(matched),
                    guide=guide)

@@ -95,3 +95,33 @@ def test_fewer_points_than_anchors_is_a_clear_error():
     pts, nrm = _arc(5)
     with pytest.raises(HumanModelError, match="at least as many"):
         match_path(pts, nrm, *_arc(8), unit=50.0)
+
+
+def test_path_corner_ends_names_the_armpits_and_crotch():
+    from humanmodel_addon.core.contour_matching import path_corner_ends
+    from humanmodel_addon.core.segmentation import PATH_NAMES
+
+    ends = {name: path_corner_ends(name) for name in PATH_NAMES}
+    assert ends["neck_to_left_wrist"] == (False, False)
+    assert ends["left_wrist_to_left_armpit"] == (False, True)
+    assert ends["left_ankle_to_crotch"] == (False, True)
+    assert ends["crotch_to_right_ankle"] == (True, False)
+    assert ends["right_wrist_to_neck"] == (False, False)
+
+
+def test_a_path_cut_short_at_an_end_part_leaves_the_extra_anchors_their_spacing():
+    # the participant's path starts 5 anchors' worth further along (its head/foot cut fell further in):
+    # pinned, the first anchors pile onto the first contour points; free, they keep their spacing
+    pts, nrm = _arc(121)
+    anchors, anrm = pts[::2], np.hstack([nrm[::2], np.zeros((61, 1))])
+    cut, cut_n = pts[10:], nrm[10:]
+    pinned = match_path(cut, cut_n, anchors, anrm, unit=3.0, params=MatchingParams(pin_part_ends=True),
+                        corner_ends=(False, True))
+    free = match_path(cut, cut_n, anchors, anrm, unit=3.0, corner_ends=(False, True))
+    assert pinned.states[0] == 0
+    assert free.states[0] > 0 and free.states[-1] == 60, "the part end is free, the corner end stays pinned"
+    t_free = anchor_targets_2d(cut, free, anchors, outline=pts)
+    t_pinned = anchor_targets_2d(cut, pinned)
+    spacing = np.linalg.norm(anchors[1] - anchors[0])
+    assert np.linalg.norm(np.diff(t_pinned, axis=0), axis=1).min() < 0.6 * spacing  # squeezed
+    np.testing.assert_allclose(t_free, anchors, atol=0.3 * spacing)  # every anchor where it belongs, on the outline
