@@ -39,7 +39,9 @@ data in and out), each result kept for display in :class:`ReshapeResult`
    model moves along the color camera's rays onto it
    (:mod:`.depth_surface`), which leaves its outline, hence the contour fit,
    exactly as decoded; ``ReshapeResult.contour_vertices`` keeps the
-   contour-only shape.
+   contour-only shape. Last (``untangle``, beyond the dissertation, issue
+   20), faces these steps turned inside out and edges they stretched are
+   smoothed away (:mod:`.untangle`), on any topology.
 
 Frames: template space (metres, Z up, facing -Y); the color camera frame
 (OpenCV axes, metres); pixels ``(x, y)`` of the color image.
@@ -72,6 +74,7 @@ from .raster import quads_to_triangles
 from .segmentation import PATH_NAMES, Segmentation, SegmentationParams, pixel_scale, segment_contour
 from .skeleton import JOINT_NAMES
 from .template import Template, mesh_hash, pose_transforms, shortest_arc_rotation, skin
+from .untangle import UntangleParams, untangle
 
 #: Joints that fix the placement (arms excluded: their angles vary around the A-pose).
 PLACEMENT_JOINTS = ("HipCenter", "Spine", "ShoulderCenter", "Head", "ShoulderLeft", "ShoulderRight",
@@ -160,6 +163,12 @@ class ReshapeParams:
         (see ``contour_matching.match_spacing_path``); False matches the
         segmentation's 3-px points directly.
     matching, segmentation : the stages' parameters.
+    untangle : bool
+        Smooth the displacement around faces the previous stages turned inside
+        out and edges they stretched (:mod:`.untangle`; beyond the
+        dissertation, issue 20).
+    untangle_fit : UntangleParams
+        Its options.
     mean_value : MeanValueParams
         The decode schedule, ``mean_value.RECOMMENDED``: vertex splits, then
         full-mesh Gauss-Newton steps with secant (L-BFGS) corrections until a
@@ -183,6 +192,8 @@ class ReshapeParams:
     depth_surface_fit: DepthSurfaceParams = DepthSurfaceParams()
     body_prior: bool = True
     prior: PriorParams = PriorParams()
+    untangle: bool = True
+    untangle_fit: UntangleParams = UntangleParams()
     matching: MatchingParams = MatchingParams()
     segmentation: SegmentationParams = SegmentationParams()
     mean_value: mean_value.MeanValueParams = mean_value.RECOMMENDED
@@ -589,14 +600,17 @@ class FrontSurface:
     vertices : (V, 3) float64
         The body, template rest space: the decoded one moved along the camera's
         rays onto the depth image, its unseen back from the shape space (the
-        decoded one as is when the depth fit did not run).
+        decoded one as is when the depth fit did not run), then untangled
+        (``ReshapeParams.untangle``: faces turned inside out and stretched
+        edges smoothed away, :mod:`.untangle`).
     contour_vertices : (V, 3) float64 or None
         The decoded (contour-only) body; None when the depth fit did not run.
     depth_surface : DepthSurface or None
     prior_body : (V, 3) float64 or None
         The shape-space body the prior fitted (None when it was not used).
     timings : dict of str to float
-        Seconds of the depth fit (``depth_surface``) and the prior (``body_prior``), when they ran.
+        Seconds of the depth fit (``depth_surface``), the prior (``body_prior``) and the untangling
+        (``untangle``), when they ran.
     """
 
     vertices: np.ndarray
@@ -860,6 +874,10 @@ def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: n
             before, after = placement.apply(vertices), placement.apply(backed)
             vertices = placement.inverse(move_along_rays(before, after[:, 2] - before[:, 2]))
             timings["body_prior"] = time.perf_counter() - t0
+    if params.untangle:  # faces the fits turned inside out, edges they stretched: smoothed away (any topology)
+        t0 = time.perf_counter()
+        vertices = untangle(template.vertices, vertices, tris, params=params.untangle_fit).vertices
+        timings["untangle"] = time.perf_counter() - t0
     return FrontSurface(vertices=vertices, contour_vertices=contour_vertices, depth_surface=surface,
                         prior_body=prior_body, timings=timings)
 

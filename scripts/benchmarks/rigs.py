@@ -233,23 +233,11 @@ KINDS = {
 
 def edge_ratio_and_flips(template, result_vertices) -> tuple:
     """(largest edge-length ratio result/template over the median ratio, faces whose normal turned around)."""
-    import numpy as np
-
     from humanmodel_addon.core.raster import quads_to_triangles
+    from humanmodel_addon.core.untangle import regularity
 
-    v0 = np.asarray(template.vertices, np.float64)
-    v1 = np.asarray(result_vertices, np.float64)
-    tri = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
-    edges = np.unique(np.sort(np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1), axis=0)
-    l0 = np.linalg.norm(v0[edges[:, 0]] - v0[edges[:, 1]], axis=1)
-    l1 = np.linalg.norm(v1[edges[:, 0]] - v1[edges[:, 1]], axis=1)
-    ok = l0 > 1e-9
-    ratio = l1[ok] / l0[ok]
-    n0 = np.cross(v0[tri[:, 1]] - v0[tri[:, 0]], v0[tri[:, 2]] - v0[tri[:, 0]])
-    n1 = np.cross(v1[tri[:, 1]] - v1[tri[:, 0]], v1[tri[:, 2]] - v1[tri[:, 0]])
-    big = np.linalg.norm(n0, axis=1) > 1e-12
-    flipped = int(np.sum(np.einsum("ij,ij->i", n0[big], n1[big]) < 0))
-    return float(ratio.max() / np.median(ratio)), flipped
+    return regularity(template.vertices, result_vertices,
+                      quads_to_triangles(template.face_vertex_counts, template.face_vertices))
 
 
 def bone_length_error_pct(template, result, truth, capture) -> float:
