@@ -133,7 +133,37 @@ def silhouette_contour(template: Template, vertices: np.ndarray, camera: Pinhole
     mask = raster.covered
     if mask[0].any() or mask[-1].any() or mask[:, 0].any() or mask[:, -1].any():
         raise HumanModelError("the template does not fit the anchor camera's view; expected a standing adult")
+    pieces = silhouette_pieces(mask, joints_xy)
+    if len(pieces) > 1:
+        raise HumanModelError(f"the template's mesh, seen from the front, falls into {len(pieces)} separate pieces "
+                              f"({'; '.join(pieces)}): a capture's outline is one piece, so it cannot be matched to "
+                              "them; make the body's parts touch or overlap as a body's do (the head on the neck, "
+                              "the legs on the hips, the arms on the shoulders)")
     return order_contour(outer_contour(mask), head_xy=joints_xy["Head"])
+
+
+#: A separate piece of the template's front silhouette counts when it holds this share of its area.
+PIECE_SHARE = 0.01
+
+
+def silhouette_pieces(mask: np.ndarray, joints_xy: dict) -> list[str]:
+    """The front silhouette's separate pieces (8-connected, each ≥ :data:`PIECE_SHARE` of the area), each
+    described by the (projected) joints it holds: "one holding Head", "one holding HipLeft, KneeLeft, AnkleLeft"."""
+    import cv2
+
+    n, label, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    big = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= PIECE_SHARE * max(int(mask.sum()), 1)]
+    out = []
+    h, w = mask.shape
+    for k in big:
+        inside = []
+        for name, xy in joints_xy.items():
+            x, y = int(round(float(xy[0]))), int(round(float(xy[1])))
+            if 0 <= x < w and 0 <= y < h and label[y, x] == k:
+                inside.append(name)
+        out.append("one with no joint" if not inside else
+                   f"one holding {', '.join(inside[:3])}{', …' if len(inside) > 3 else ''}")
+    return out
 
 
 def _neighbours(template: Template) -> list[set]:
@@ -195,7 +225,15 @@ def find_anchors(template: Template, *, params: AnchorParams = AnchorParams()) -
     joints_xy = {name: jxy[i] for i, name in enumerate(JOINT_NAMES)}
     contour = silhouette_contour(template, v, camera, joints_xy)
     scale = pixel_scale(float(np.median(jz)), params.focal_px, params=params.segmentation)
-    seg = segment_contour(contour, joints_xy, scale=scale, params=params.segmentation)
+    try:
+        seg = segment_contour(contour, joints_xy, scale=scale, params=params.segmentation)
+    except HumanModelError as err:
+        # the segmentation words its refusals for a capture; here the outline is the template's own
+        what = str(err).split(":")[0].replace("the person's", "the template's")
+        raise HumanModelError(f"the template's own outline, seen from the front, cannot be cut into the body "
+                              f"parts a capture's outline is matched to: {what}; expected a body standing in the "
+                              "initial pose, arms held out from the body and legs apart, its joints inside the "
+                              "mesh (check the rig's bones sit in the mesh and the pose)") from err
 
     end_sets = {part: template.part_vertices(part, threshold=params.end_part_threshold) for part in END_PARTS}
     on_end = np.zeros(template.n_vertices, bool)

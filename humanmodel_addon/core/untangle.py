@@ -11,7 +11,10 @@ interpolation of the displacement around that patch (a Laplace equation on
 the mesh's graph, the patch's border held). The template's own detail inside
 the patch is kept, only the disagreeing motion is smoothed; vertices outside
 the patches do not move. If a patch is still bad it grows, up to
-``max_rounds`` times.
+``max_rounds`` times. A patch that grows over a whole loose piece (a
+mannequin's separate primitives) has no border to interpolate from: the piece
+is moved by its least-squares affine map from rest to deformed instead (its
+similarity when that map would turn it inside out or stretch it unevenly).
 
 Works on any manifold or non-manifold triangle soup: it needs only the
 triangles. Coordinates are whatever the caller uses (template space, metres).
@@ -165,6 +168,35 @@ def _bordered(patch: np.ndarray, adjacency: sp.csr_matrix) -> np.ndarray:
     return out
 
 
+#: A loose part's least-squares affine map is used when it keeps orientation and stretches no direction more
+#: than this many times another; else its similarity (rotation, uniform scale, translation).
+MAX_AFFINE_ANISOTROPY = 2.0
+
+
+def _mapped_parts(rest: np.ndarray, deformed: np.ndarray, parts: np.ndarray, adjacency: sp.csr_matrix) -> np.ndarray:
+    """The vertices of ``parts`` (a mask of whole loose pieces) moved by each piece's best affine map (or
+    similarity) from rest to deformed: (P, 3), in ``np.flatnonzero(parts)`` order."""
+    from scipy.sparse.csgraph import connected_components
+
+    from .mean_value.decoding import similarity_fit
+
+    idx = np.flatnonzero(parts)
+    _, label = connected_components(adjacency[idx][:, idx], directed=False)
+    out = np.empty((len(idx), 3))
+    for k in np.unique(label):
+        sel = label == k
+        src, dst = rest[idx[sel]], deformed[idx[sel]]
+        h = np.column_stack([src, np.ones(len(src))])
+        a = np.linalg.lstsq(h, dst, rcond=None)[0] if len(src) >= 4 else None
+        sv = np.linalg.svd(a[:3].T, compute_uv=False) if a is not None else None
+        if a is not None and np.linalg.det(a[:3].T) > 0 and sv[-1] > 0 and sv[0] / sv[-1] <= MAX_AFFINE_ANISOTROPY:
+            out[sel] = h @ a
+        else:
+            s_, r, t = similarity_fit(src, dst)
+            out[sel] = s_ * src @ r.T + t
+    return out
+
+
 def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
              params: UntangleParams = UntangleParams()) -> Untangled:
     """Smooth the displacement around the faces turned inside out and the stretched edges.
@@ -194,12 +226,18 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
     laplacian = (sp.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency).tocsr()  # graph Laplacian D - A
     bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
     patch = np.zeros(len(v), bool)
+    mapped = np.zeros(len(v), bool)  # loose parts put wholly by one affine map
     rings = params.rings
     for _ in range(params.max_rounds):
+        bad &= ~mapped
         if not bad.any():
             break
-        patch = patch | _grow(bad, adjacency, rings)
-        patch = _bordered(patch, adjacency)  # a loose part wholly bad has no border to interpolate from
+        grown = patch | _grow(bad, adjacency, rings)
+        patch = _bordered(grown, adjacency)
+        loose = grown & ~patch & ~mapped
+        if loose.any():  # a loose part wholly bad has no border to interpolate from: one map moves it all
+            v[loose] = _mapped_parts(rest, v, loose, adjacency)
+            mapped |= loose
         inside = np.flatnonzero(patch)
         outside = np.flatnonzero(~patch)
         if len(inside) == 0:
@@ -212,6 +250,6 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
         flipped, ratio = measure(v)
         bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
         rings *= 2
-    return Untangled(vertices=v, smoothed=np.flatnonzero(patch), flipped_before=before[1],
+    return Untangled(vertices=v, smoothed=np.flatnonzero(patch | mapped), flipped_before=before[1],
                      flipped_after=int(flipped.sum()), edge_ratio_before=before[0],
                      edge_ratio_after=float(np.nanmax(ratio)))

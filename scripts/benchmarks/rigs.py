@@ -102,6 +102,39 @@ def modifier_applied(kind: str, **settings):
     return build
 
 
+def voxel_remeshed(body, rig):
+    """The body remeshed by voxels (Blender's Remesh modifier, 15 mm voxels, applied: a new topology) and its
+    weights transferred from the original (a Data Transfer modifier, nearest face interpolated), as an artist
+    re-weights a remeshed copy; the template's custom properties (its bone rules among them) stay on the
+    objects."""
+    import bpy
+
+    vl = bpy.context.view_layer
+    source = body.copy()
+    source.data = body.data.copy()
+    bpy.context.scene.collection.objects.link(source)
+    vl.objects.active = body
+    while body.data.shape_keys is not None:  # modifiers cannot be applied to a mesh with shape keys
+        body.shape_key_remove(body.data.shape_keys.key_blocks[-1])
+    m = body.modifiers.new("Remesh", "REMESH")
+    m.mode, m.voxel_size = "VOXEL", 0.015
+    bpy.ops.object.modifier_move_to_index(modifier=m.name, index=0)
+    bpy.ops.object.modifier_apply(modifier=m.name)
+    names = [g.name for g in body.vertex_groups]
+    body.vertex_groups.clear()
+    for name in names:
+        body.vertex_groups.new(name=name)
+    m = body.modifiers.new("Weights", "DATA_TRANSFER")
+    m.object, m.use_vert_data = source, True
+    m.data_types_verts = {"VGROUP_WEIGHTS"}
+    m.vert_mapping = "POLYINTERP_NEAREST"
+    m.layers_vgroup_select_src, m.layers_vgroup_select_dst = "ALL", "NAME"
+    bpy.ops.object.modifier_move_to_index(modifier=m.name, index=0)
+    bpy.ops.object.modifier_apply(modifier=m.name)
+    bpy.data.objects.remove(source)
+    vl.update()
+
+
 def pose_as_rest(body, rig, turns: dict) -> None:
     """Pose bones (name -> f(rest matrix, pose bone) giving the armature-space pose matrix), then make that the
     rest pose as an artist does: apply the Armature modifier to the mesh, Apply Pose as Rest Pose, add the
@@ -163,8 +196,8 @@ def materials_two_uv_maps(body, rig):
 
 
 def primitive_mannequin(body, rig):
-    """The shipped rig with its body replaced by primitives (cylinders along the limbs and spine, a sphere for the
-    head, boxes for the hands and feet) joined into one mesh and weighted With Automatic Weights."""
+    """The shipped rig with its body replaced by primitives (cylinders along the limbs, torso and neck, a sphere for
+    the head, boxes for the hands and feet, overlapping) joined into one mesh and weighted With Automatic Weights."""
     import bpy
     from mathutils import Vector
 
@@ -187,10 +220,15 @@ def primitive_mannequin(body, rig):
             bone = bones[f"{name}_{side}"]
             bpy.ops.mesh.primitive_cube_add(size=size, location=(bone.head_local + bone.tail_local) / 2)
             parts.append(bpy.context.active_object)
-    cylinder(bones["pelvis"].head_local, bones["neck_01"].head_local, 0.14)
+    # the torso from just below the hips (so the thighs start inside it) to the neck; the neck up to the head,
+    # whose sphere sits on it: the parts overlap as an artist's mannequin's do, one piece seen from the front
+    hips = min(bones["thigh_l"].head_local.z, bones["thigh_r"].head_local.z) - 0.04
+    pelvis = bones["pelvis"].head_local
+    cylinder((pelvis.x, pelvis.y, hips), bones["neck_01"].head_local, 0.14)
     head = bones["head"]
+    cylinder(bones["neck_01"].head_local, head.head_local, 0.05)
     bpy.ops.mesh.primitive_uv_sphere_add(segments=16, ring_count=8, radius=0.1,
-                                         location=(head.head_local + head.tail_local) / 2)
+                                         location=head.head_local + Vector((0.0, 0.0, 0.08)))
     parts.append(bpy.context.active_object)
     for o in bpy.context.view_layer.objects:
         o.select_set(o in parts)
@@ -199,6 +237,9 @@ def primitive_mannequin(body, rig):
     man = bpy.context.active_object
     bpy.ops.object.transform_apply(location=True, rotation=True, scale=True)
     man.name = "Mannequin"
+    sub = man.modifiers.new("Density", "SUBSURF")  # rings along the limbs, as a modelled mannequin has
+    sub.subdivision_type, sub.levels = "SIMPLE", 2
+    bpy.ops.object.modifier_apply(modifier=sub.name)
     bpy.data.objects.remove(body)
     bpy.context.view_layer.update()
     for o in list(bpy.context.scene.objects):
@@ -222,6 +263,7 @@ KINDS = {
     "t_pose": t_pose,
     "decimated": modifier_applied("DECIMATE", ratio=0.5),
     "subdivided": modifier_applied("SUBSURF", levels=1),
+    "voxel_remeshed": voxel_remeshed,
     "primitive_mannequin": primitive_mannequin,
     "materials_two_uv_maps": materials_two_uv_maps,
 }

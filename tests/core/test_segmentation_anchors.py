@@ -158,3 +158,39 @@ def test_an_armpit_below_the_crotch_is_a_clear_error(template, anchors, monkeypa
     with pytest.raises(HumanModelError, match="right armpit would lie below the crotch.*outline of the right side "
                                               "is broken"):
         segment_contour(anchors.contour, joints)
+
+
+def test_a_template_in_separate_pieces_is_refused_about_the_template(template):
+    """A mannequin whose head floats above its neck: the message is about the rig, never the capture."""
+    import dataclasses
+
+    from humanmodel_addon.core.anchors import find_anchors
+
+    v = template.vertices.copy()
+    on_head = np.zeros(template.n_vertices, bool)
+    on_head[template.part_vertices("head")] = True
+    v[on_head, 2] += 0.15  # the rig stays: no joint on the floating head
+    # the faces joining head and neck removed: two pieces
+    counts = template.face_vertex_counts
+    face_of = np.repeat(np.arange(len(counts)), counts)
+    heads = np.bincount(face_of, weights=on_head[template.face_vertices], minlength=len(counts))
+    keep = (heads == 0) | (heads == counts)
+    corner = np.repeat(keep, counts)
+    floating = dataclasses.replace(template, vertices=v, face_vertex_counts=counts[keep],
+                                   face_vertices=template.face_vertices[corner], face_uvs=template.face_uvs[corner])
+    with pytest.raises(HumanModelError, match=r"template's mesh, seen from the front, falls into 2 separate pieces "
+                                              r"\(one with no joint; one holding HipCenter.*make the body's parts touch") as err:
+        find_anchors(floating)
+    assert "capture again" not in str(err.value)
+
+
+def test_silhouette_pieces_name_the_joints_each_holds():
+    from humanmodel_addon.core.anchors import silhouette_pieces
+
+    mask = np.zeros((60, 80), bool)
+    mask[5:20, 30:50] = True
+    mask[25:55, 10:70] = True
+    mask[0:2, 0:2] = True  # a speck below the share: not a piece
+    pieces = silhouette_pieces(mask, {"Head": np.array([40.0, 10.0]), "HipLeft": np.array([20.0, 40.0]),
+                                      "HipRight": np.array([60.0, 40.0]), "FootLeft": np.array([79.0, 0.0])})
+    assert pieces == ["one holding Head", "one holding HipLeft, HipRight"]

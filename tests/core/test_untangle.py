@@ -66,16 +66,21 @@ def test_faces_turned_inside_out_are_turned_back():
     assert regularity(v, out.vertices, t) == (out.edge_ratio_after, 0)
 
 
-def test_a_loose_part_wholly_bad_is_left_alone_and_the_rest_mended():
+def test_a_loose_part_wholly_bad_is_moved_by_one_map_and_the_rest_mended():
     v1, t1 = _sphere()
     v = np.vstack([v1, v1 + [1.0, 0, 0]])
     t = np.vstack([t1, t1 + len(v1)])
     deformed = v.copy()
-    deformed[len(v1):] = v1[:, [1, 0, 2]] + [1.0, 0, 0]  # the second sphere mirrored: every face inside out
+    deformed[len(v1):] = v1[:, [1, 0, 2]] * 1.2 + [1.0, 0, 0]  # the second sphere mirrored: inside out
     deformed[5 * 24 + 7] *= 3.0  # and a spike on the first
     out = untangle(v, deformed, t)
-    np.testing.assert_array_equal(out.vertices[len(v1):], deformed[len(v1):])
-    assert not np.any(out.smoothed >= len(v1))
+    assert out.flipped_before > len(t1) // 2 and out.flipped_after == 0 and out.edge_ratio_after <= 2.5
+    second = out.vertices[len(v1):]
+    from humanmodel_addon.core.mean_value.decoding import similarity_fit
+
+    s, r, tr = similarity_fit(v1, second)
+    np.testing.assert_allclose(s * v1 @ r.T + tr, second, atol=1e-9)  # one rigid-and-scale map, not a fill
+    assert s > 0 and np.linalg.det(r) > 0
 
 
 def test_unique_edges_lists_each_edge_once():
