@@ -8,7 +8,8 @@ face can turn inside out or an edge stretch into a spike. This stage finds
 those faces and edges against the template and replaces the displacement
 ``deformed - rest`` of a few rings of vertices around them by the harmonic
 interpolation of the displacement around that patch (a Laplace equation on
-the mesh's graph, the patch's border held). The template's own detail inside
+the mesh's edges weighted by their inverse rest length, the patch's border
+held). The template's own detail inside
 the patch is kept, only the disagreeing motion is smoothed; vertices outside
 the patches do not move. If a patch is still bad it grows, up to
 ``max_rounds`` times. A patch that grows over a whole loose piece (a
@@ -223,7 +224,12 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
     before = (float(np.nanmax(ratio)), int(flipped.sum()))
     a = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(v), len(v)))
     adjacency = (a + a.T).tocsr()
-    laplacian = (sp.diags(np.asarray(adjacency.sum(axis=1)).ravel()) - adjacency).tocsr()  # graph Laplacian D - A
+    # weights 1 / rest length: the interpolation is smooth in space, not only along the graph, so on an irregular
+    # mesh (a voxel remesh's 0.05-mm edges beside 15-mm ones) the ends of a short edge move together
+    w = 1.0 / np.maximum(measure.l0, 1e-6 * np.median(measure.l0))
+    wa = sp.coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(len(v), len(v)))
+    wa = (wa + wa.T).tocsr()
+    laplacian = (sp.diags(np.asarray(wa.sum(axis=1)).ravel()) - wa).tocsr()  # weighted graph Laplacian
     bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
     patch = np.zeros(len(v), bool)
     mapped = np.zeros(len(v), bool)  # loose parts put wholly by one affine map
@@ -249,7 +255,7 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
         v[inside] = rest[inside] + d_p
         flipped, ratio = measure(v)
         bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
-        rings *= 2
+        rings += params.rings
     return Untangled(vertices=v, smoothed=np.flatnonzero(patch | mapped), flipped_before=before[1],
                      flipped_after=int(flipped.sum()), edge_ratio_before=before[0],
                      edge_ratio_after=float(np.nanmax(ratio)))

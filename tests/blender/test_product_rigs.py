@@ -180,3 +180,16 @@ def test_named_and_remeshed_kinds_are_accepted(template_objects, kind):
     assert st.scene_template.user.convention == expected
     if kind == "decimated":  # carried the template's bone rules: stale, derived again
         assert any("were not made for this mesh" in w for w in st.scene_template.user.warnings)
+
+
+@pytest.mark.parametrize("kind", ["voxel_remeshed", "primitive_mannequin"])
+def test_other_topologies_are_accepted_without_spikes_or_flipped_faces(template_objects, kind):
+    """Not MakeHuman's topology: a voxel-remeshed copy still carrying the template's bone rules, and a mannequin of
+    separate primitives weighted With Automatic Weights."""
+    body, rig = template_objects
+    body = rigs.KINDS[kind](body, rig) or body
+    st, _ = _run(body, rig, note="all 20 joints mapped")
+    ratio, flipped = rigs.edge_ratio_and_flips(st.scene_template.template, st.result.vertices)
+    assert flipped == 0 and ratio <= rigs.GOALS["max_edge_ratio"], (ratio, flipped)
+    if kind == "voxel_remeshed":  # the carried-over rules are stale: derived again, with a word
+        assert any("were not made for this mesh" in w for w in st.scene_template.user.warnings)
