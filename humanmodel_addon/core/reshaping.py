@@ -257,8 +257,9 @@ class ReshapeResult:
         The skeleton refitted to the depth image and the outline (None when
         ``contour_joints`` is off or in the ``kraevoy`` mode).
     contour_vertices : (V, 3) float64 or None
-        The decoded shape before the depth fit (the contour-only result),
-        template rest space; None when the depth fit did not run.
+        The decoded shape before the depth fit (the contour-only result, as
+        decoded: before the untangle stage), template rest space; None when
+        the depth fit did not run.
     depth_surface : DepthSurface or None
         The depth fit (None when it did not run).
     prior_body : (V, 3) float64 or None

@@ -54,8 +54,10 @@ def test_a_thicker_belly_in_the_depth_gives_a_model_with_that_belly(prepared, be
     back = (t.vertices[:, 1] > 0.05) & (np.abs(t.vertices[:, 0]) < 0.1) & (np.abs(
         t.vertices[:, 2] - t.bone_heads[t.bone_index("spine_01")][2]) < 0.05)
     assert abs(float(np.median(t.vertices[back, 1] - with_depth.vertices[back, 1]))) < 0.01
-    # the contour-only shape is kept beside it
-    np.testing.assert_allclose(with_depth.reshape.contour_vertices, contour_only.vertices, atol=1e-9)
+    # the contour-only shape (as decoded, before the untangle stage that ends both runs) is kept beside it
+    params = pipeline.PipelineParams(reshape=reshaping.ReshapeParams(depth_surface=False, untangle=False))
+    decoded = pipeline.run(capture, prepared, contour=contour, texture=False, params=params)
+    np.testing.assert_allclose(with_depth.reshape.contour_vertices, decoded.vertices, atol=1e-9)
 
 
 def test_moves_along_the_rays_keep_every_projection():
