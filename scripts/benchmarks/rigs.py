@@ -17,6 +17,10 @@ Python with the bpy wheel. Per kind (``sections > rigs > <kind>``):
   true joints, goal within 10 %;
 * ``restored``: Reset gave back the rig's exact content digest.
 
+Beside the kinds, ``shipped_on_population``: the shipped template through the
+core pipeline on every evaluation participant it models, the worst
+participant's flipped faces, edge ratio and limb length error, the mean Diff.
+
 Run alone: ``python scripts/benchmarks/rigs.py [kind ...]`` prints the JSON rows.
 """
 from __future__ import annotations
@@ -27,6 +31,8 @@ import pathlib
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
+#: The row of the shipped template on the evaluation population (worst participant; Diff the mean).
+POPULATION_ROW = "shipped_on_population"
 GOALS = {"diff_px": 1.0, "flipped_faces": 0, "max_edge_ratio": 3.0, "bone_length_err_pct": 10.0}
 LIMBS = {"upper arm": ("Shoulder", "Elbow"), "forearm": ("Elbow", "Wrist"), "thigh": ("Hip", "Knee"),
          "shin": ("Knee", "Ankle")}
@@ -300,6 +306,37 @@ def bone_length_error_pct(template, result, truth, capture) -> float:
     return float(worst)
 
 
+def shipped_on_population(ctx) -> dict:
+    """The shipped template on every evaluation participant (core pipeline, no texture): the worst flipped-face
+    count, edge ratio and limb length error, the mean Diff, over the participants the pipeline models."""
+    import numpy as np
+
+    from benchmarks.population import participants
+    from humanmodel_addon.core import pipeline, truth_measures
+    from humanmodel_addon.core.errors import HumanModelError
+
+    prepared = pipeline.prepare_template(cache_dir=REPO / ".cache" / "encodings")
+    rows = []
+    for capture, truth in participants(ctx):
+        try:
+            result = pipeline.run(capture, prepared, texture=False)
+        except HumanModelError:
+            continue  # refused (the pose gate, the segmentation): the refusals section counts these
+        ratio, flipped = edge_ratio_and_flips(prepared.template, result.vertices)
+        m = truth_measures.measure(prepared.template, result, result.capture, truth)
+        rows.append((flipped, ratio, bone_length_error_pct(prepared.template, result, truth, result.capture),
+                     m.get("model_contour_diff_px", float("nan"))))
+    if not rows:
+        return {"accepted": False, "message": "no participant was modelled"}
+    a = np.asarray(rows, np.float64)
+    return {"accepted": True, "participants": len(rows), "of": len(participants(ctx)),
+            "flipped_faces": int(a[:, 0].max()), "max_edge_ratio": float(a[:, 1].max()),
+            "bone_length_err_pct": float(a[:, 2].max()), "bone_length_err_pct_median": float(np.median(a[:, 2])),
+            "diff_px": float(np.nanmean(a[:, 3])), "diff_px_max": float(np.nanmax(a[:, 3])),
+            "note": f"{len(rows)} of {len(participants(ctx))} evaluation participants modelled; worst shown, "
+                    f"Diff the mean (max {np.nanmax(a[:, 3]):.2f} px)"}
+
+
 # --------------------------------------------------------------------------------------------------
 # one kind through the operators (bpy)
 
@@ -387,10 +424,11 @@ def run(ctx):
     for line in child_lines(pathlib.Path(__file__), "HUMANMODEL_RIG ", timeout_s=3600):
         r = json.loads(line)
         rows[r.pop("kind")] = r
+    rows[POPULATION_ROW] = shipped_on_population(ctx)
     header = ["kind", "accepted", "diff px", "flipped", "max edge ratio", "bone length err %", "restored", "note"]
     table = [[k, "yes" if r["accepted"] else "NO", r.get("diff_px", "-"), r.get("flipped_faces", "-"),
               r.get("max_edge_ratio", "-"), r.get("bone_length_err_pct", "-"), r.get("restored", "-"),
-              (r.get("message") or "; ".join(r.get("warnings", [])))[:80]] for k, r in rows.items()]
+              (r.get("message") or r.get("note") or "; ".join(r.get("warnings", [])))[:80]] for k, r in rows.items()]
     md = (f"Goals: Diff ≤ {GOALS['diff_px']} px, 0 flipped faces, edge ratio ≤ {GOALS['max_edge_ratio']}, "
           f"limb lengths within {GOALS['bone_length_err_pct']:.0f} %.\n\n" + md_table(header, table))
     return Section(name="rigs", rows=rows, markdown=md)
