@@ -137,7 +137,7 @@ def main(argv=None) -> int:
 def _run(args, out: pathlib.Path) -> tuple:
     from humanmodel_addon.core.pipeline import PipelineParams
     from humanmodel_batch import cluster, outputs
-    from humanmodel_batch.task import prepare_shared
+    from humanmodel_batch.task import noteworthy, prepare_shared
 
     with outputs.OutputLock(out):
         stale = outputs.remove_stale_staging(out)
@@ -167,10 +167,15 @@ def _run(args, out: pathlib.Path) -> tuple:
                 runner = cluster.run_on_dask(plan.jobs, shared, scheduler=args.scheduler,
                                              workers=min(args.workers, len(plan.jobs)), retries=args.retries)
             bar = cluster.ProgressBar(len(plan.jobs))
+            shown: set = set()
             try:
                 for row in runner:
                     rows.append(row)
                     bar.message(f"[batch] {_capture_line(row)}")
+                    for line in noteworthy(row.get("blender_log") or []):  # all of it is in results.json
+                        if line not in shown:  # the same exporter warning for every capture: once
+                            shown.add(line)
+                            bar.message(f"[batch] Blender: {line}")
                     bar.finished(row["status"] != "failed")
             finally:
                 bar.close()

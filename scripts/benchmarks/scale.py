@@ -6,7 +6,10 @@ beforehand (not timed) and shared:
 
 * ``serial``: one after another in this process (``batch_model.py --workers 0``);
 * ``cluster``: a Dask LocalCluster of 2 worker processes, one thread each (``--workers 2``). Its start-up
-  (processes, imports) is timed apart as ``startup_s`` and left out of the rate;
+  (processes, imports, the template scattered, and each worker prepared as ``prepare_shared`` prepares the
+  serial process: ``bpy`` imported, the UV layout in memory, ``cluster.share_template``) is timed apart as
+  ``startup_s`` and left out of the rate (``speedup_with_startup`` keeps it in). Without that preparation each
+  worker's first capture paid it, where the serial process's first capture found it done;
 * ``one_worker``: the same with 1 worker, for ``speedup_vs_one_worker``: workers run with Dask's thread limits
   (``OMP_NUM_THREADS=1`` ...), the serial run with the libraries' own thread pools, and on a machine shared with
   other busy processes the CPU is shared out per thread, so the serial run can get more of it than one worker.
@@ -87,6 +90,12 @@ def _overhead(stream: list, rows: dict, submitted: float) -> float:
     return (gaps + extra) / max(n, 1)
 
 
+def _mean_inside(rows: list) -> float:
+    """Mean seconds a modelled capture took inside its task (``timings_s["total"]``)."""
+    inside = [r["timings_s"]["total"] for r in rows if r["status"] == "modelled"]
+    return sum(inside) / max(len(inside), 1)
+
+
 def run(ctx) -> Section:
     import bpy  # noqa: F401  (the batch writes .blend files: the bpy wheel must be there)
     from dask.distributed import get_task_stream
@@ -111,11 +120,13 @@ def run(ctx) -> Section:
         load0 = _load()
         t0 = time.perf_counter()
         with cluster.dask_client(workers=workers) as client:
+            # the workers made ready as prepare_shared made this process (template shared, bpy, UV layout)
+            shares = cluster.share_template(client, shared, params)
             startup_s = time.perf_counter() - t0
             with get_task_stream(client) as ts:
                 t1 = time.perf_counter()
                 submitted = time.time()
-                rows = list(cluster.run_on_client(client, jobs, shared))
+                rows = list(cluster.run_on_client(client, jobs, shared, shares=shares))
                 seconds = time.perf_counter() - t1
             stream = ts.data
         return jobs, rows, seconds, startup_s, stream, submitted, (load0, _load())
@@ -137,8 +148,6 @@ def run(ctx) -> Section:
                 inside[key] = row["timings_s"]["total"]
     overhead_s = _overhead(stream, inside, submitted)
     speedup = cluster_rate / serial_rate
-    per_capture_serial = [r["timings_s"]["total"] for r in serial_rows if r["status"] == "modelled"]
-    per_capture_cluster = [r["timings_s"]["total"] for r in cluster_rows if r["status"] == "modelled"]
     rows = {
         "captures": n, "workers": WORKERS, "texture_size": TEXTURE_SIZE, "cores": os.cpu_count(),
         "serial_s": serial_s, "cluster_s": cluster_s, "startup_s": startup_s,
@@ -149,16 +158,16 @@ def run(ctx) -> Section:
         "speedup_vs_one_worker": one_s / cluster_s,
         "overhead_s": overhead_s, "overhead_goal_s": OVERHEAD_GOAL_S,
         "overhead_met": bool(overhead_s <= OVERHEAD_GOAL_S),
-        "mean_capture_s_serial": sum(per_capture_serial) / max(len(per_capture_serial), 1),
-        "mean_capture_s_in_cluster": sum(per_capture_cluster) / max(len(per_capture_cluster), 1),
+        "mean_capture_s_serial": _mean_inside(serial_rows), "mean_capture_s_in_cluster": _mean_inside(cluster_rows),
+        "modelled": sum(r["status"] == "modelled" for r in serial_rows),
         "load_average_serial": list(load_serial), "load_average_cluster": list(load_cluster),
-        "failures": [f"{pathlib.Path(r['capture']).name}: {r['reason']}" for r in failed],
+        "failures": list(dict.fromkeys(f"{pathlib.Path(r['capture']).name}: {r['reason']}" for r in failed)),
     }
     md = md_table(["run", "seconds", "captures/min", "mean s per capture (inside)", "1-min load before, after"],
                   [["serial (this process)", serial_s, serial_rate, rows["mean_capture_s_serial"],
                     f"{load_serial[0]:.1f}, {load_serial[1]:.1f}"],
                    ["LocalCluster, 1 worker", one_s, 60.0 * n / one_s,
-                    sum(r["timings_s"]["total"] for r in one_rows if r["status"] == "modelled") / max(len(one_rows), 1),
+                    _mean_inside(one_rows),
                     f"{load_one[0]:.1f}, {load_one[1]:.1f}"],
                    [f"LocalCluster, {WORKERS} workers", cluster_s, cluster_rate, rows["mean_capture_s_in_cluster"],
                     f"{load_cluster[0]:.1f}, {load_cluster[1]:.1f}"]])

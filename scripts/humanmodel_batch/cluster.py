@@ -25,7 +25,7 @@ import uuid
 from humanmodel_addon.core.errors import HumanModelError
 
 from . import outputs
-from .task import Job, _one_line, model_capture
+from .task import Job, _one_line, model_capture, prepare_worker
 
 STATUSES = ("modelled", "skipped", "failed")
 
@@ -174,18 +174,47 @@ def warm_up() -> None:
     from humanmodel_addon.core import pipeline, texture, truth_measures  # noqa: F401
 
 
-def run_on_client(client, jobs, shared, *, retries: int = 1):
+def share_template(client, shared, params=None) -> list:
+    """Send the prepared template to every worker and prepare each worker for its first capture.
+
+    The template is scattered to every worker once (``broadcast``); then one task pinned to each worker runs
+    :func:`.task.prepare_worker` on the thread its captures will run on (``bpy`` imported there, the UV layout
+    read into memory), so a worker's first capture costs what every later one does, as in the client's own
+    process, which :func:`.task.prepare_shared` has prepared the same way. A worker that joins later, or one
+    whose preparation failed, does the same on its first capture.
+
+    Returns
+    -------
+    list of Future
+        The template's shares, the newest last (:func:`run_on_client` adds one when the data was lost).
+    """
+    from dask.distributed import wait
+
+    shares = [client.scatter(shared, broadcast=True, hash=False)]  # every copy kept: in-flight tasks use it
+    token = uuid.uuid4().hex[:8]
+    ready = [client.submit(prepare_worker, shares[-1], params, key=f"prepare-{token}-{k}", workers=[address],
+                           allow_other_workers=False, pure=False)
+             for k, address in enumerate(client.scheduler_info().get("workers", {}))]
+    if ready:
+        with contextlib.suppress(TimeoutError):  # a slow worker prepares on its first capture instead
+            wait(ready, timeout=300)
+    return shares
+
+
+def run_on_client(client, jobs, shared, *, retries: int = 1, shares: list | None = None):
     """Submit one task per capture to ``client`` and yield each finished row as it finishes.
 
-    The prepared template is scattered to every worker once (``broadcast``); a task that raised or whose worker
-    died is submitted again up to ``retries`` times, then reported.
+    The prepared template goes to every worker first (:func:`share_template`, unless ``shares`` says it is
+    there already); a task that raised or whose worker died is submitted again up to ``retries`` times, then
+    reported.
     """
     from dask.distributed import as_completed
 
     from distributed.client import FutureCancelledError
 
     token = uuid.uuid4().hex[:8]
-    shares = [client.scatter(shared, broadcast=True, hash=False)]  # every copy kept: in-flight tasks use it
+    if shares is None:
+        shares = share_template(client, shared, jobs[0].params if jobs else None)
     attempts, pending = {}, {}
     reshares = 0
 

@@ -16,13 +16,17 @@ rasterising it. A worker only loads the template's objects into its scene to wri
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import html
 import json
 import math
 import os
 import pathlib
+import re
 import socket
+import sys
+import tempfile
 import threading
 import time
 
@@ -147,6 +151,32 @@ def prepare_shared(template_file: str | None, cache_dir: pathlib.Path, params) -
 # one capture
 
 
+def prepare_worker(shared: SharedTemplate, params=None) -> float:
+    """Make a worker process ready to model: what :func:`prepare_shared` leaves in the client's process.
+
+    ``bpy`` imported (on the calling thread: the worker's task thread, the one its captures run on) and the UV
+    layout the texture stage bakes into read from the cache folder into this process's memory. Without it a
+    worker's first capture pays both (a second or more); with it every capture costs the same. Returns the
+    seconds it took.
+    """
+    t0 = time.perf_counter()
+    with _TASK_LOCK:
+        undo_malloc_trim()
+        import_bpy()
+        from humanmodel_addon.core.pipeline import KINECT_V1_COLOR_SHAPE, PipelineParams
+        from humanmodel_addon.core.texture import bake_side
+        from humanmodel_addon.core.texture.layout import uv_layout
+
+        prepared = shared.prepared
+        t = prepared.template
+        size = (params or PipelineParams()).texture_size
+        uv_layout(t.face_vertex_counts, t.face_vertices, t.face_uvs, size=bake_side(size, KINECT_V1_COLOR_SHAPE),
+                  cache_dir=prepared.cache_dir)
+    return time.perf_counter() - t0
+
+
+
+
 def model_capture(job: Job, shared: SharedTemplate) -> dict:
     """Model one capture into its output folder; returns its results row (see :func:`result_row`).
 
@@ -206,7 +236,8 @@ def _model_capture(job: Job, shared: SharedTemplate) -> dict:
         staging = outputs.new_staging(pathlib.Path(job.out), job.name)
         images = _write_images(staging, result, capture)
         warnings = [*shared.user.warnings, *load_warnings, *result.warnings]
-        warnings += _write_blender(staging, shared, result, capture, job.formats)
+        written, console = _write_blender(staging, shared, result, capture, job.formats)
+        warnings += written
         metrics = {"capture": job.capture, "vertices": int(len(result.vertices)),
                    "bones": int(len(result.bone_heads)), "timings_s": dict(result.timings),
                    "total_s": float(sum(result.timings.values())), "warnings": warnings,
@@ -218,6 +249,7 @@ def _model_capture(job: Job, shared: SharedTemplate) -> dict:
         timings["write"] = time.perf_counter() - t0
         timings["total"] = time.perf_counter() - t_all
         row = result_row(job, result, measured, timings, warnings)
+        row["blender_log"] = console
         outputs.publish(staging, pathlib.Path(job.folder), job.capture, row)
         staging = None
     except OSError as err:  # a full disk, a read-only folder: say which folder and why, leave nothing behind
@@ -275,42 +307,148 @@ def import_bpy():
     except ImportError as err:
         raise HumanModelError(f"the worker on {socket.gethostname()} cannot import bpy ({err}): start the Dask "
                               "workers from an environment with the bpy wheel (see the README)") from None
+    _quiet_worker_exit()
     return bpy
 
 
-def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, capture, formats) -> list:
-    """The model in a fresh scene: template loaded, the result applied, saved and exported into ``staging``."""
+_QUIET_EXIT: list = []
+
+
+def _quiet_worker_exit() -> None:
+    """In a Dask worker process: whatever bpy prints while the process exits goes nowhere.
+
+    bpy's exit handlers report its own unfreed memory ("Error: Not freed memory blocks ...", "Freeing memory
+    after the leak detector has run ...") on the worker's stdout and stderr, which a LocalCluster shares with
+    the batch's terminal: after the progress bar, those lines read like a failure. Registered after bpy's own
+    exit handler, this one runs first (``atexit`` is last in, first out) and points both descriptors at
+    ``os.devnull``. Not in the client's process (``--workers 0``), which ends with ``os._exit``.
+    """
+    if _QUIET_EXIT or "distributed" not in sys.modules:
+        return
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return  # not inside a Dask worker
+    _QUIET_EXIT.append(True)
+    import atexit
+
+    def silence():
+        with contextlib.suppress(OSError, ValueError):
+            for stream in (sys.stdout, sys.stderr):
+                stream.flush()
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, 1)
+            os.dup2(null, 2)
+
+    atexit.register(silence)
+
+
+def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, capture, formats) -> tuple:
+    """The model in a fresh scene: template loaded, the result applied, saved and exported into ``staging``.
+
+    Returns the warnings and what Blender printed meanwhile (:func:`blender_console`), as two lists of lines.
+    """
     bpy = import_bpy()
 
     from humanmodel_addon.blender import model_io, user_template
 
-    bpy.ops.wm.read_homefile(use_empty=True)
-    body, rig = load_template_objects(shared.template_file, shared.body_name)
-    frame = {} if shared.to_template is None else {"to_template": shared.to_template}  # a rig's units, facing
-    scene_template = user_template.SceneTemplate(body=body, rig=rig, user=shared.user, uv_layer=shared.uv_layer,
-                                                 key=shared.key, **frame)
-    warnings = model_io.apply_result(body, rig, scene_template, result, capture)
-    for img in bpy.data.images:
-        if img.name in (model_io.TEXTURE_IMAGE, model_io.CAMERA_IMAGE) and img.packed_file is None:
-            img.pack()
+    console: list = []
+    with blender_console(console):
+        bpy.ops.wm.read_homefile(use_empty=True)
+        body, rig = load_template_objects(shared.template_file, shared.body_name)
+        frame = {} if shared.to_template is None else {"to_template": shared.to_template}  # a rig's units, facing
+        scene_template = user_template.SceneTemplate(body=body, rig=rig, user=shared.user, uv_layer=shared.uv_layer,
+                                                     key=shared.key, **frame)
+        warnings = model_io.apply_result(body, rig, scene_template, result, capture)
+        for img in bpy.data.images:
+            if img.name in (model_io.TEXTURE_IMAGE, model_io.CAMERA_IMAGE) and img.packed_file is None:
+                img.pack()
+        try:
+            bpy.ops.wm.save_as_mainfile(filepath=str(staging / "model.blend"), copy=True, compress=True)
+            if "glb" in formats:
+                bpy.ops.export_scene.gltf(filepath=str(staging / "model.glb"), export_format="GLB",
+                                          export_skins=True, export_morph=True, export_apply=False)
+            if "fbx" in formats:
+                bpy.ops.export_scene.fbx(filepath=str(staging / "model.fbx"), add_leaf_bones=False,
+                                         path_mode="COPY", embed_textures=True)
+        except RuntimeError as err:  # Blender reports a failed write as RuntimeError("Error: Cannot ...")
+            raise HumanModelError(f"Blender could not write the model into {staging.parent}: "
+                                  f"{_one_line(err)}") from None
+    return warnings, console
+
+
+@contextlib.contextmanager
+def blender_console(lines: list):
+    """Collect what Blender prints to the process's stdout and stderr during the block into ``lines``.
+
+    Blender's operators print from C (``Info: Saved copy as "model.blend"``) and its exporters from Python, straight
+    to file descriptors 1 and 2: on a terminal those lines would land in the middle of the batch's progress bar
+    (a LocalCluster's workers share the client's terminal). The descriptors, and ``sys.stdout`` and
+    ``sys.stderr``, point at temporary files for the block, C's buffers are flushed before the descriptors are
+    put back, and the lines are kept for the results table (``blender_log``). Where the descriptors cannot be
+    duplicated, the block runs as it is.
+    """
+    fds = (1, 2)  # Blender writes to these whatever sys.stdout is
     try:
-        bpy.ops.wm.save_as_mainfile(filepath=str(staging / "model.blend"), copy=True, compress=True)
-        if "glb" in formats:
-            bpy.ops.export_scene.gltf(filepath=str(staging / "model.glb"), export_format="GLB", export_skins=True,
-                                      export_morph=True, export_apply=False)
-        if "fbx" in formats:
-            bpy.ops.export_scene.fbx(filepath=str(staging / "model.fbx"), add_leaf_bones=False, path_mode="COPY",
-                                     embed_textures=True)
-    except RuntimeError as err:  # Blender reports a failed write as RuntimeError("Error: Cannot ...")
-        raise HumanModelError(f"Blender could not write the model into {staging.parent}: {_one_line(err)}") from None
-    return warnings
+        saved = [os.dup(fd) for fd in fds]
+    except OSError:
+        yield
+        return
+    libc = _libc()
+    # Python's own streams too: where sys.stdout is not descriptor 1 (pytest, an IDE), bpy's reports go there
+    with tempfile.TemporaryFile() as tmp, tempfile.TemporaryFile("w+", encoding="utf-8") as text:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        try:
+            for fd in fds:
+                os.dup2(tmp.fileno(), fd)
+            with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
+                yield
+        finally:
+            if libc is not None:
+                libc.fflush(None)  # what Blender's C code left in stdio's buffers
+            for fd, dup in zip(fds, saved):
+                os.dup2(dup, fd)
+                os.close(dup)
+            tmp.seek(0)
+            text.seek(0)
+            found = tmp.read().decode("utf-8", "replace").splitlines() + text.read().splitlines()
+            lines.extend(t.rstrip() for t in found if t.strip())
+
+
+def _libc():
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None)
+    except (OSError, AttributeError):
+        return None
+
+
+def noteworthy(console: list) -> list:
+    """The lines of Blender's console worth showing the user: its warnings and errors, without a clock prefix.
+
+    The rest (``Info: Saved copy as ...``, the glTF exporter's progress) only confirms what the batch reports
+    itself; all of it stays in the results (``blender_log``).
+    """
+    out = []
+    for line in console:
+        text = re.sub(r"^\d\d:\d\d:\d\d \| ", "", line)
+        if re.search(r"\b(warning|error)\b", text, re.IGNORECASE):
+            out.append(text)
+    return out
 
 
 def result_row(job: Job, result, measured: dict, timings: dict, warnings: list) -> dict:
     """The results-table row of a modelled capture.
 
-    Keys: ``capture``, ``folder``, ``status`` ("modelled"), ``reason`` (''), ``height_m`` (the model's rest-pose
-    height, template Z extent, metres), ``measurements`` (the pipeline's body measurements when it makes them),
+    Keys: ``capture``, ``folder``, ``status`` ("modelled"), ``reason`` (''), ``height_m`` (the participant's
+    height at real size, metres: the pipeline's measured height, or the rest-pose body's Z extent times its
+    scale when the template has no measurement rules), ``measurements`` (the pipeline's body measurements at
+    real size, metres, when it makes them),
     ``silhouette_diff_px`` / ``model_diff_px`` (the dissertation's contour Diff against the simulator's truth,
     when the capture has one, else None), ``joint_error_mean_m``, ``timings_s`` (per stage, ``load``, ``write``,
     ``total``), ``warnings``, ``worker`` (host:pid).
@@ -323,9 +461,12 @@ def result_row(job: Job, result, measured: dict, timings: dict, warnings: list) 
         found = getattr(result.reshape, "measurements", None)
     if dataclasses.is_dataclass(found):
         found = dataclasses.asdict(found)
+    found = {k: _finite(x) for k, x in dict(found or {}).items()}
+    height = found.get("height")
+    if height is None and len(v):  # the body as Apply writes it: template size times the participant's scale
+        height = _finite(float(v[:, 2].max() - v[:, 2].min()) * float(getattr(result, "scale", 1.0)))
     return {"capture": job.capture, "folder": job.folder, "status": "modelled", "reason": "",
-            "height_m": _finite(float(v[:, 2].max() - v[:, 2].min())) if len(v) else None,
-            "measurements": {k: _finite(x) for k, x in dict(found or {}).items()},
+            "height_m": height, "measurements": found,
             "silhouette_diff_px": _finite(measured.get("silhouette_contour_diff_px")),
             "model_diff_px": _finite(measured.get("model_contour_diff_px")),
             "joint_error_mean_m": _finite(measured.get("joint_error_rest_mean_m")),

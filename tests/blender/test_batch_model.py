@@ -127,9 +127,17 @@ def test_cluster_writes_the_five_and_reports_the_corrupt_one(cluster_run, six):
     assert len(good) == 5
     for r in good:
         assert 1.0 < r["height_m"] < 2.3 and r["silhouette_diff_px"] is not None
+        assert r["height_m"] == r["measurements"]["height"]  # the participant's height at real size
         assert {"silhouette", "decoding", "texture", "write", "total"} <= set(r["timings_s"])
+        assert any("Saved copy as" in line for line in r["blender_log"])  # kept in the table ...
+    # ... and off the terminal, with what the workers' bpy prints as they exit
+    assert "Saved copy as" not in log and "Not freed memory" not in log and "leak detector" not in log, log[-3000:]
     csv_lines = (out / "results.csv").read_text().splitlines()
     assert csv_lines[0].startswith("capture,folder,status,reason,height_m") and len(csv_lines) == 7
+    header = csv_lines[0].split(",")
+    assert {"m_height", "m_chest", "m_waist"} <= set(header)
+    height = header.index("m_height")
+    assert sum(1 for line in csv_lines[1:] if line.split(",")[height]) == 5  # every modelled capture's
 
 
 def test_rerun_skips_the_five_and_sends_the_corrupt_one_to_a_running_scheduler(cluster_run):
@@ -165,6 +173,19 @@ def test_glb_reimports_with_armature_and_weights(cluster_run, scene):
 
 # --------------------------------------------------------------------------------------------------
 # crash safety (#21), in this process with faults injected
+
+
+def test_blender_console_lines_go_to_the_table_not_the_terminal(tmp_path, capfd, scene):
+    from humanmodel_batch import task
+
+    lines = []
+    with task.blender_console(lines):
+        bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "x.blend"), copy=True)  # prints from C
+        os.write(2, b"21:19:52 | WARNING: There are more than 4 joint vertex influences.\n")
+    printed = capfd.readouterr()
+    assert "Saved copy as" not in printed.out + printed.err and "WARNING" not in printed.err
+    assert any("Saved copy as" in line for line in lines)
+    assert task.noteworthy(lines) == ["WARNING: There are more than 4 joint vertex influences."]
 
 
 def _main(capsys, *args):
