@@ -205,8 +205,8 @@ def run_on_client(client, jobs, shared, *, retries: int = 1, shares: list | None
     """Submit one task per capture to ``client`` and yield each finished row as it finishes.
 
     The prepared template goes to every worker first (:func:`share_template`, unless ``shares`` says it is
-    there already); a task that raised or whose worker died is submitted again up to ``retries`` times, then
-    reported.
+    there already); a task that raised is submitted again up to ``retries`` times, one whose worker died once
+    more, then reported.
     """
     from dask.distributed import as_completed
 
@@ -241,7 +241,11 @@ def run_on_client(client, jobs, shared, *, retries: int = 1, shares: list | None
                 continue
             row = failed_row(jobs[i], err, attempts[i])
         except Exception as err:
-            if attempts[i] <= retries:
+            # A worker's death is not the capture's own failure, once: a worker killed mid-run takes the capture
+            # it ran and the one queued behind it, and a worker the nanny restarted can go down with its first
+            # capture on a machine short of memory; a capture whose workers keep dying is reported.
+            died = type(err).__name__ == "KilledWorker"
+            if attempts[i] <= retries + (1 if died else 0):
                 done.add(submit(i))
                 continue
             row = failed_row(jobs[i], err, attempts[i])

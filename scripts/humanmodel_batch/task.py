@@ -160,7 +160,7 @@ def prepare_worker(shared: SharedTemplate, params=None) -> float:
     seconds it took.
     """
     t0 = time.perf_counter()
-    with _TASK_LOCK:
+    with _TASK_LOCK, blender_console([]):  # what bpy prints as it starts (its colour management) is not news
         undo_malloc_trim()
         import_bpy()
         from humanmodel_addon.core.pipeline import KINECT_V1_COLOR_SHAPE, PipelineParams
@@ -185,9 +185,12 @@ def model_capture(job: Job, shared: SharedTemplate) -> dict:
     HumanModelError
         With the reason, for the user; the output folder is then exactly as it was.
     """
-    with _TASK_LOCK:
+    console: list = []
+    with _TASK_LOCK, blender_console(console):  # bpy's, OpenCV's and libpng's own lines: into the table
         undo_malloc_trim()
-        return _model_capture(job, shared)
+        row = _model_capture(job, shared)
+    row["blender_log"] = console
+    return row
 
 
 _MALLOC_TUNED: list = []
@@ -236,8 +239,7 @@ def _model_capture(job: Job, shared: SharedTemplate) -> dict:
         staging = outputs.new_staging(pathlib.Path(job.out), job.name)
         images = _write_images(staging, result, capture)
         warnings = [*shared.user.warnings, *load_warnings, *result.warnings]
-        written, console = _write_blender(staging, shared, result, capture, job.formats)
-        warnings += written
+        warnings += _write_blender(staging, shared, result, capture, job.formats)
         metrics = {"capture": job.capture, "vertices": int(len(result.vertices)),
                    "bones": int(len(result.bone_heads)), "timings_s": dict(result.timings),
                    "total_s": float(sum(result.timings.values())), "warnings": warnings,
@@ -249,7 +251,6 @@ def _model_capture(job: Job, shared: SharedTemplate) -> dict:
         timings["write"] = time.perf_counter() - t0
         timings["total"] = time.perf_counter() - t_all
         row = result_row(job, result, measured, timings, warnings)
-        row["blender_log"] = console
         outputs.publish(staging, pathlib.Path(job.folder), job.capture, row)
         staging = None
     except OSError as err:  # a full disk, a read-only folder: say which folder and why, leave nothing behind
@@ -345,38 +346,33 @@ def _quiet_worker_exit() -> None:
     atexit.register(silence)
 
 
-def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, capture, formats) -> tuple:
-    """The model in a fresh scene: template loaded, the result applied, saved and exported into ``staging``.
-
-    Returns the warnings and what Blender printed meanwhile (:func:`blender_console`), as two lists of lines.
-    """
+def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, capture, formats) -> list:
+    """The model in a fresh scene: template loaded, the result applied, saved and exported into ``staging``."""
     bpy = import_bpy()
 
     from humanmodel_addon.blender import model_io, user_template
 
-    console: list = []
-    with blender_console(console):
-        bpy.ops.wm.read_homefile(use_empty=True)
-        body, rig = load_template_objects(shared.template_file, shared.body_name)
-        frame = {} if shared.to_template is None else {"to_template": shared.to_template}  # a rig's units, facing
-        scene_template = user_template.SceneTemplate(body=body, rig=rig, user=shared.user, uv_layer=shared.uv_layer,
-                                                     key=shared.key, **frame)
-        warnings = model_io.apply_result(body, rig, scene_template, result, capture)
-        for img in bpy.data.images:
-            if img.name in (model_io.TEXTURE_IMAGE, model_io.CAMERA_IMAGE) and img.packed_file is None:
-                img.pack()
-        try:
-            bpy.ops.wm.save_as_mainfile(filepath=str(staging / "model.blend"), copy=True, compress=True)
-            if "glb" in formats:
-                bpy.ops.export_scene.gltf(filepath=str(staging / "model.glb"), export_format="GLB",
-                                          export_skins=True, export_morph=True, export_apply=False)
-            if "fbx" in formats:
-                bpy.ops.export_scene.fbx(filepath=str(staging / "model.fbx"), add_leaf_bones=False,
-                                         path_mode="COPY", embed_textures=True)
-        except RuntimeError as err:  # Blender reports a failed write as RuntimeError("Error: Cannot ...")
-            raise HumanModelError(f"Blender could not write the model into {staging.parent}: "
-                                  f"{_one_line(err)}") from None
-    return warnings, console
+    bpy.ops.wm.read_homefile(use_empty=True)
+    body, rig = load_template_objects(shared.template_file, shared.body_name)
+    frame = {} if shared.to_template is None else {"to_template": shared.to_template}  # a rig's units, facing
+    scene_template = user_template.SceneTemplate(body=body, rig=rig, user=shared.user, uv_layer=shared.uv_layer,
+                                                 key=shared.key, **frame)
+    warnings = model_io.apply_result(body, rig, scene_template, result, capture)
+    for img in bpy.data.images:
+        if img.name in (model_io.TEXTURE_IMAGE, model_io.CAMERA_IMAGE) and img.packed_file is None:
+            img.pack()
+    try:
+        bpy.ops.wm.save_as_mainfile(filepath=str(staging / "model.blend"), copy=True, compress=True)
+        if "glb" in formats:
+            bpy.ops.export_scene.gltf(filepath=str(staging / "model.glb"), export_format="GLB",
+                                      export_skins=True, export_morph=True, export_apply=False)
+        if "fbx" in formats:
+            bpy.ops.export_scene.fbx(filepath=str(staging / "model.fbx"), add_leaf_bones=False,
+                                     path_mode="COPY", embed_textures=True)
+    except RuntimeError as err:  # Blender reports a failed write as RuntimeError("Error: Cannot ...")
+        raise HumanModelError(f"Blender could not write the model into {staging.parent}: "
+                              f"{_one_line(err)}") from None
+    return warnings
 
 
 @contextlib.contextmanager
