@@ -13,8 +13,12 @@ interspacing apart (§4.3.8).
 Hand-drawn strokes (issue 23) carry jitter the published thresholds were not
 made for; IStraw here estimates the stroke's jitter, smooths it away before
 resampling, lowers its collinear thresholds by the stroke's own straightness
-deficit and removes false corners most-collinear first (``IStrawParams``;
-:data:`PUBLISHED_ISTRAW` switches all of it off).
+deficit and removes false corners most-collinear first; its curve test
+(§4.3.7) becomes a linear rule over the candidate's *turn* (the angle between
+the tangents fitted on either side of it) at three scales, the spread of that
+turn along the same stroke, and the published α/β votes (:class:`CornerRule`,
+weights fitted on the tuning strokes by ``scripts/fit_corner_rule.py``)
+(``IStrawParams``; :data:`PUBLISHED_ISTRAW` switches all of it off).
 
 :func:`find_corners` runs any of the four variants of Tables 4.1–4.4
 (ShortStraw, IStraw-C, ShortStraw+C, IStraw); :func:`find_single_corner` is the
@@ -33,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import functools
 import math
 
 import numpy as np
@@ -44,6 +49,9 @@ __all__ = [
     "ShortStrawParams",
     "CurveParams",
     "IStrawParams",
+    "CornerRule",
+    "TURN_RULE",
+    "RULE_FEATURES",
     "PUBLISHED_ISTRAW",
     "SingleCornerParams",
     "Resampled",
@@ -54,6 +62,8 @@ __all__ = [
     "collinear_ratio",
     "shortstraw",
     "istraw",
+    "turn_profile",
+    "rule_candidates",
     "find_corners",
     "find_single_corner",
 ]
@@ -228,9 +238,23 @@ class IStrawParams:
         runs are straight and the median ignores the corners), so the
         published thresholds hold there; jitter shortens every chord against
         its path, and a straight jittered edge then still passes as a line.
-        0 gives the published thresholds; 4 was chosen on the tuning sets of
-        scripts/benchmarks/corners.py (3 keeps more false corners, 5 loses
-        true ones on the clean polylines).
+        0 gives the published thresholds; 6 was chosen on the tuning sets of
+        scripts/benchmarks/corners.py with the lower-quartile deficit and
+        the turn rule (4 with the median and the α/β test).
+    deficit_quantile : float
+        Which quantile of the 2W-interval deficits is the stroke's (0.25,
+        chosen on the tuning sets; 0.5, the median, measured in the
+        ablation): on a staircase every window holds a corner, and the median
+        deficit read the corners as jitter and let the whole stair pass as a
+        line.
+    curve_test : {"turns", "alpha-beta"}
+        "turns" (ours, default): the curve test is :data:`TURN_RULE`, a
+        linear rule over the candidate's features (:data:`RULE_FEATURES`),
+        each candidate judged once with the neighbours the triplet passes
+        left it. "alpha-beta": §4.3.7's α/β tests, in turn, as published
+        (with ``curve.neighbour_band``).
+    rule : CornerRule
+        The rule of ``curve_test="turns"``.
     smooth_jitter : float
         Noise handling (ours): before resampling, the raw stroke is smoothed
         along its path (:func:`smooth_along_path`) with σ = this ×
@@ -266,14 +290,18 @@ class IStrawParams:
     merge: str = "union"
     curve: CurveParams = CurveParams(neighbour_band=3.0)
     best_first: bool = True
-    noise_allowance: float = 4.0
+    noise_allowance: float = 6.0
+    deficit_quantile: float = 0.25
+    curve_test: str = "turns"
+    rule: "CornerRule" = None
     smooth_jitter: float = 8.0
     smooth_spacing: float = 0.0
     noise_spacing: float = 0.0
 
 
 #: IStraw exactly as published (§4.3, §4.3.9): none of the noise handling of issue 23.
-PUBLISHED_ISTRAW = IStrawParams(best_first=False, noise_allowance=0.0, smooth_jitter=0.0, curve=CurveParams())
+PUBLISHED_ISTRAW = IStrawParams(best_first=False, noise_allowance=0.0, smooth_jitter=0.0, curve=CurveParams(),
+                                curve_test="alpha-beta")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -473,7 +501,7 @@ def smooth_along_path(points, sigma: float) -> np.ndarray:
 _JITTER_QUANTILE = 0.25
 
 
-def estimate_jitter(points, scale: float) -> float:
+def estimate_jitter(points, scale: float, *, keep: slice = slice(None)) -> float:
     """Robust RMS (per axis) of a stroke's jitter: what smoothing at ``scale`` removes.
 
     The residual of each point from :func:`smooth_along_path` with ``sigma =
@@ -489,6 +517,9 @@ def estimate_jitter(points, scale: float) -> float:
         Raw stroke.
     scale : float
         Smoothing scale, same unit as ``points`` (> 0).
+    keep : slice, keyword-only
+        The points whose residuals count (a closed contour passed with
+        padding from its other end counts its own points only).
 
     Returns
     -------
@@ -496,7 +527,7 @@ def estimate_jitter(points, scale: float) -> float:
         Estimated per-axis jitter RMS, same unit as ``points`` (≥ 0).
     """
     pts = np.asarray(points, dtype=np.float64)
-    residual = pts - smooth_along_path(pts, scale)
+    residual = (pts - smooth_along_path(pts, scale))[keep]
     q = np.quantile(np.sum(residual ** 2, axis=1), _JITTER_QUANTILE)
     return float(math.sqrt(q / (-2 * math.log(1 - _JITTER_QUANTILE))))
 
@@ -611,8 +642,8 @@ class _Stroke:
     def is_line(self, a: int, b: int, threshold: float) -> bool:
         return self.ratio(a, b) > threshold
 
-    def straightness_deficit(self, w: int) -> float:
-        """Median over the stroke of 1 - chord/path across 2W resampled intervals."""
+    def straightness_deficit(self, w: int, quantile: float = 0.5) -> float:
+        """A quantile over the stroke of 1 - chord/path across 2W resampled intervals (the median by default)."""
         if self.n < 2 * w + 1:
             return 0.0
         path = self.cum[2 * w:] - self.cum[:self.n - 2 * w]
@@ -620,7 +651,7 @@ class _Stroke:
         ok = path > 0
         if not np.any(ok):
             return 0.0
-        return float(np.median(1.0 - chord[ok] / path[ok]))
+        return float(np.quantile(1.0 - chord[ok] / path[ok], quantile))
 
     def slow(self, i: int, factor: float) -> bool:
         if self.times is None or self.mean_time <= 0:
@@ -855,6 +886,165 @@ def _curve_detection(s: _Stroke, corners: list[int], cp: CurveParams) -> list[in
 
 
 # ---------------------------------------------------------------------------
+# The curve test as a rule over turns (ours, issue 23)
+# ---------------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=64)
+def _end_tangent_filter(arm: int, degree: int) -> np.ndarray:
+    """Weights w_k (k = 0..arm) with sum w_k p_{c-k} = the tangent at p_c of the least-squares polynomial of
+    ``degree`` through p_{c-arm} .. p_c, in the index unit (a Savitzky-Golay end-point derivative)."""
+    t = -np.arange(arm + 1, dtype=np.float64)
+    return np.linalg.pinv(np.vander(t, degree + 1, increasing=True))[1]
+
+
+def turn_profile(points, arm: int, degree: int = 2) -> np.ndarray:
+    """Signed turn at every point: the angle from the tangent fitted behind it to the tangent fitted ahead of it.
+
+    At point c a polynomial of ``degree`` in the index is fitted by least squares to the ``arm`` + 1 points up to
+    c and another to those from c on; the turn is the angle between their tangents at c. A corner turns by
+    its exterior angle at every arm; a smooth curve by ~0 with ``degree`` 2 (a line's arms on a curve turn by
+    the curve's bend over the arm); jitter makes the turn spread around that.
+
+    Parameters
+    ----------
+    points : (N, 2) array_like of float
+        An evenly resampled stroke, (x, y).
+    arm : int
+        Points on each side (≥ ``degree`` + 1).
+    degree : {1, 2}
+
+    Returns
+    -------
+    (N,) float64
+        Turn in degrees, in (-180, 180], counter-clockwise in a y-up frame positive; NaN within ``arm`` of
+        either end.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    n = pts.shape[0]
+    out = np.full(n, np.nan)
+    if n < 2 * arm + 1:
+        return out
+    w = _end_tangent_filter(int(arm), int(degree))
+    idx = np.arange(arm, n - arm)
+    behind = np.zeros((idx.size, 2))
+    ahead = np.zeros((idx.size, 2))
+    for k in range(arm + 1):
+        behind += w[k] * pts[idx - k]
+        ahead -= w[k] * pts[idx + k]  # the same fit mirrored: t = +k
+    turn = np.arctan2(ahead[:, 1], ahead[:, 0]) - np.arctan2(behind[:, 1], behind[:, 0])
+    out[idx] = np.degrees((turn + np.pi) % (2 * np.pi) - np.pi)
+    return out
+
+
+#: The candidate features the rule of :data:`TURN_RULE` weighs, in order. ``turn{a}`` / ``line_turn{a}``: |turn|
+#: (degrees) with arms of up to a points, fitted by parabolas / lines (the arm is cut to the nearer neighbour
+#: corner); ``spread{a}``: the robust spread (1.4826 MAD, degrees) of the parabola turn along the whole stroke
+#: at that arm, the stroke's own noise; ``gap``: points to the nearer neighbour corner; ``alpha_beta1``,
+#: ``alpha_beta2``: 1 where §4.3.7's first / second pass call the candidate a curve point; ``straw``: its straw
+#: over the median straw; ``collinear``: the collinear ratio from neighbour to neighbour (eq. 4.2).
+RULE_FEATURES = ("turn3", "turn6", "turn12", "line_turn6", "line_turn12", "spread6", "spread12", "gap",
+                 "alpha_beta1", "alpha_beta2", "straw", "collinear")
+
+
+@dataclasses.dataclass(frozen=True)
+class CornerRule:
+    """A linear rule keeping a corner candidate: ``bias + sum(weights * (features - mean) / scale) > 0``.
+
+    Attributes
+    ----------
+    bias : float
+    weights, mean, scale : tuple of float
+        One per :data:`RULE_FEATURES`.
+    """
+
+    bias: float
+    weights: tuple
+    mean: tuple
+    scale: tuple
+
+    def keeps(self, features: np.ndarray) -> np.ndarray:
+        """(K,) bool for (K, F) features."""
+        z = (np.asarray(features, np.float64) - np.asarray(self.mean)) / np.asarray(self.scale)
+        return self.bias + z @ np.asarray(self.weights) > 0
+
+
+#: The rule IStraw's curve test uses by default: fitted by ``scripts/fit_corner_rule.py`` on the tuning strokes
+#: (tuning hand and seeds of ``scripts/hand_strokes.py``) and only measured on the evaluation ones.
+TURN_RULE = CornerRule(
+    bias=0.734139,
+    weights=(1.71198, -0.777001, 1.23342, 3.73523, 1.63445, -0.122422, 0.696149, 2.82761, -0.340543, -0.185573,
+             -3.78995, 6.26327),
+    mean=(45.6796, 52.1024, 54.1636, 65.9977, 71.3692, 12.3709, 16.6751, 13.2522, 0.521159, 0.50305, 0.807693,
+          0.746051),
+    scale=(43.8743, 47.2825, 48.5078, 39.6977, 37.0144, 7.09538, 12.654, 7.4898, 0.499552, 0.499991, 0.231418,
+           0.185331))
+
+
+def _candidate_features(s: _Stroke, corners: list[int], cp: CurveParams) -> np.ndarray:
+    """(K, F) :data:`RULE_FEATURES` of the interior corners, each with its neighbours in ``corners``."""
+    profiles: dict = {}
+
+    def spread(arm: int) -> float:
+        if arm not in profiles:
+            v = turn_profile(s.pts, arm, 2)
+            v = v[np.isfinite(v)]
+            profiles[arm] = 1.4826 * float(np.median(np.abs(v - np.median(v)))) if v.size else 0.0
+        return profiles[arm]
+
+    def turn(c: int, arm: int, degree: int) -> float:
+        if arm < degree + 1:
+            return 0.0
+        w = _end_tangent_filter(arm, degree)
+        behind = w @ s.pts[c - np.arange(arm + 1)]
+        ahead = -(w @ s.pts[c + np.arange(arm + 1)])
+        return abs(math.degrees((math.atan2(ahead[1], ahead[0]) - math.atan2(behind[1], behind[0]) + math.pi)
+                                % (2 * math.pi) - math.pi))
+
+    median_straw = float(np.median(s.straws[1:-1])) if s.n > 2 else 1.0
+    rows = []
+    for i in range(1, len(corners) - 1):
+        a, c, b = corners[i - 1], corners[i], corners[i + 1]
+        gap = min(c - a, b - c)
+        arms = {k: min(k, gap) for k in (3, 6, 12)}
+        rows.append([turn(c, arms[3], 2), turn(c, arms[6], 2), turn(c, arms[12], 2),
+                     turn(c, arms[6], 1), turn(c, arms[12], 1),
+                     spread(arms[6]) if arms[6] >= 3 else 0.0, spread(arms[12]) if arms[12] >= 3 else 0.0,
+                     float(gap), float(_on_curve(s, a, c, b, False, cp)), float(_on_curve(s, a, c, b, True, cp)),
+                     s.straws[c] / median_straw if median_straw > 0 else 1.0, s.ratio(a, b)])
+    return np.asarray(rows, dtype=np.float64).reshape(-1, len(RULE_FEATURES))
+
+
+def _rule_curve_detection(s: _Stroke, corners: list[int], cp: CurveParams, rule: CornerRule) -> list[int]:
+    """§4.3.7's job by :class:`CornerRule`: every candidate judged once, with the neighbours it came with."""
+    if len(corners) <= 2:
+        return list(corners)
+    keep = rule.keeps(_candidate_features(s, corners, cp))
+    return [corners[0]] + [c for c, k in zip(corners[1:-1], keep) if k] + [corners[-1]]
+
+
+def rule_candidates(points, timestamps=None, *, params: IStrawParams = IStrawParams()) -> list:
+    """What the curve test of ``curve_test="turns"`` sees: IStraw's candidates and their features.
+
+    For each of the two resamplings (offset 0 and S/2): the candidates the triplet passes leave, as raw indices,
+    and their (K, F) :data:`RULE_FEATURES`. ``scripts/fit_corner_rule.py`` fits :data:`TURN_RULE` on these.
+
+    Returns
+    -------
+    list of ((K,) int64, (K, F) float64)
+    """
+    points, spacing = _denoise(points, params)
+    out = []
+    for off in (0.0, 0.5):
+        raw, rs = _prepare(points, timestamps, params.points_per_diagonal, params.window, off, spacing)
+        s = _Stroke(rs.points, compute_straws(rs.points, window=params.window, end_straws=True),
+                    rs.times if params.use_timing else None)
+        corners = _istraw_top_down(s, _istraw_bottom_up(s, params), dataclasses.replace(params, curve_detection=False))
+        mapped = _to_raw(raw, rs, corners)
+        out.append((np.asarray(mapped[1:-1], dtype=np.int64), _candidate_features(s, corners, params.curve)))
+    return out
+
+
+# ---------------------------------------------------------------------------
 # The two algorithms on one resampled stroke
 # ---------------------------------------------------------------------------
 
@@ -877,7 +1067,8 @@ def _istraw_resampled(s: _Stroke, p: IStrawParams) -> list[int]:
 
 
 def _istraw_top_down(s: _Stroke, corners: list[int], p: IStrawParams) -> list[int]:
-    slack = p.noise_allowance * s.straightness_deficit(p.window) if p.noise_allowance > 0 else 0.0
+    slack = (p.noise_allowance * s.straightness_deficit(p.window, p.deficit_quantile)
+             if p.noise_allowance > 0 else 0.0)
     corners = _sharp_noise(s, corners, p.sharp_noise_gap)
     corners = _additive_pass(s, corners, p.add_threshold - slack)
     corners = _sharp_noise(s, corners, p.sharp_noise_gap)
@@ -895,7 +1086,12 @@ def _istraw_top_down(s: _Stroke, corners: list[int], p: IStrawParams) -> list[in
 
     corners = triplet(s, corners, second_threshold)
     if p.curve_detection:
-        corners = _curve_detection(s, corners, p.curve)
+        if p.curve_test == "turns":
+            corners = _rule_curve_detection(s, corners, p.curve, p.rule or TURN_RULE)
+        elif p.curve_test == "alpha-beta":
+            corners = _curve_detection(s, corners, p.curve)
+        else:
+            raise HumanModelError(f"curve_test must be 'turns' or 'alpha-beta'; got {p.curve_test!r}")
     return corners
 
 

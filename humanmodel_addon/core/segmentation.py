@@ -32,7 +32,7 @@ import numpy as np
 
 from .body_parts import CONTOUR_ORDER, PART_JOINTS, PART_LABELS
 from .contour import contour_normals
-from .corners import SingleCornerParams, find_single_corner
+from .corners import SingleCornerParams, estimate_jitter, find_single_corner, smooth_along_path
 from .errors import HumanModelError
 
 REFERENCE_DEPTH_M = 2.5
@@ -94,6 +94,23 @@ class SegmentationParams:
         An end part ends at the first run of this many consecutive points
         outside it; 1 is the dissertation's literal rule, 2 ignores a single
         noisy point inside a hand or foot.
+    corner_smoothing : float
+        Jittered outlines (issue 23; a traced or hand-corrected outline, a
+        noisy matte): the adapted IStraw of §5.3.1.3 reads its straws on a
+        copy of the resampled contour smoothed along its length with σ =
+        this × the contour's own jitter (:func:`contour_jitter`); the corner
+        index still refers to the unsmoothed points. A clean outline's
+        jitter is a few hundredths of a pixel and so is the smoothing; 0
+        gives the dissertation's rule. 16 was chosen on the tuning
+        population with the tuning hand of ``scripts/hand_strokes.py``
+        (8 leaves 2 px jitter's corners 3-6 intervals off, 24 moves them
+        along the notch).
+    clean_jitter_px : float
+        A contour whose jitter is below this (pixels) is not smoothed at
+        all: a clean outline (the simulator's true contours measure about
+        0.04 px, the shipped template's rendered one 0.07 px; 1 px of hand
+        jitter reads 0.14 px) keeps the dissertation's rule exactly, and
+        with it the template's anchor sets.
     corner : SingleCornerParams
         The adapted IStraw of §5.3.1.3.
     """
@@ -104,6 +121,8 @@ class SegmentationParams:
     reference_depth_m: float = REFERENCE_DEPTH_M
     reference_focal_px: float = REFERENCE_FOCAL_PX
     part_exit_run: int = 2
+    corner_smoothing: float = 16.0
+    clean_jitter_px: float = 0.1
     corner: SingleCornerParams = SingleCornerParams()
 
 
@@ -179,6 +198,31 @@ def resample_closed(points: np.ndarray, spacing: float) -> np.ndarray:
         raise HumanModelError(f"the contour is {total:.1f} px long; expected a person's outline")
     s = np.arange(0.0, total - 0.5 * spacing, spacing)
     return np.stack([np.interp(s, arc, closed[:, 0]), np.interp(s, arc, closed[:, 1])], axis=1)
+
+
+def _around(points: np.ndarray, pad: int) -> np.ndarray:
+    """The closed contour with ``pad`` points of its other end on each side (an open path to smooth along)."""
+    return np.vstack([points[len(points) - pad:], points, points[:pad]])
+
+
+def contour_jitter(points: np.ndarray, interval: float) -> float:
+    """Per-axis jitter RMS (pixels) of a closed, evenly resampled contour (``corners.estimate_jitter``).
+
+    What smoothing along the contour at one resampling interval removes, robustly (its lower quartile, so the
+    armpits, crotch, hands and feet do not count as jitter).
+    """
+    pad = min(len(points), 16)
+    ring = _around(points, pad)
+    return estimate_jitter(ring, interval, keep=slice(pad, pad + len(points)))
+
+
+def smooth_closed(points: np.ndarray, sigma: float) -> np.ndarray:
+    """A closed contour smoothed along its length (``corners.smooth_along_path``), one point per point."""
+    if not sigma > 0:
+        return points
+    step = float(np.median(np.linalg.norm(np.diff(points, axis=0), axis=1)))
+    pad = min(len(points), int(np.ceil(3 * sigma / max(step, 1e-9))) + 1)
+    return smooth_along_path(_around(points, pad), sigma)[pad:pad + len(points)]
 
 
 def end_part_masks(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float,
@@ -280,11 +324,14 @@ def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *,
     warnings: list[str] = []
     five = skeleton_paths(points, joints_xy, scale, params=params, warnings=warnings)
 
+    # the corner finder's straws on the contour smoothed at its own jitter (a clean outline: all but unchanged)
+    jitter = contour_jitter(points, interval) if params.corner_smoothing > 0 else 0.0
+    straw_points = smooth_closed(points, params.corner_smoothing * jitter if jitter >= params.clean_jitter_px else 0.0)
     paths, corners = [], {}
     for k, path in enumerate(five):
         if k in CORNER_OF_PATH:
             try:
-                c = find_single_corner(points[path], params=params.corner)
+                c = find_single_corner(straw_points[path], params=params.corner)
             except HumanModelError as err:
                 what, why = PATH_WORDS[SKELETON_PATHS[k]]
                 raise HumanModelError(f"no {CORNER_OF_PATH[k].replace('_', ' ')} was found on {what}: {why} "

@@ -11,8 +11,9 @@ Hand-drawn sets (issue 23, ``scripts/hand_strokes.py``): the polyline and
 curve shapes and six closed shapes drawn with tremor, integer pixels, uneven
 sampling, hooks and imperfect closure. The ``jittered-*`` sets, measured
 against the goal, use the *evaluation* seeds and hand (6–12 Hz tremor); the
-``tuning-*`` sets, on which IStraw's noise handling was chosen, use the
-tuning seeds and hand (AR(1) jitter) and appear only in the ablation table.
+``tuning-*`` sets, on which IStraw's noise handling was chosen and its
+curve-test rule fitted (``scripts/fit_corner_rule.py``), use the tuning
+seeds and hand (AR(1) jitter) and appear only in the ablation table.
 Matching tolerance: path distance ≤ 0.05 × bounding-box diagonal
 (``evaluation_corners.DEFAULT_TOLERANCE``).
 """
@@ -60,14 +61,21 @@ GOAL_JITTERED_AON = 0.95
 #: IStraw with its noise handling switched on one step at a time (the ablation table); the last
 #: cumulative row is the default ``IStrawParams()``; the alternatives below it were measured and left off.
 _P = C.PUBLISHED_ISTRAW
+_MEDIAN = 0.5  # the straightness deficit's median, before the lower quartile
 ABLATION = [
     ("as published", _P),
     ("+ best-first triplet passes", dataclasses.replace(_P, best_first=True)),
-    ("+ noise allowance 4 × straightness deficit", dataclasses.replace(_P, best_first=True, noise_allowance=4.0)),
-    ("+ smoothing σ = 8 × jitter", C.IStrawParams(curve=C.CurveParams())),
-    ("+ curve test: β against its neighbours' (default)", C.IStrawParams()),
+    ("+ noise allowance 4 × straightness deficit (median)",
+     dataclasses.replace(_P, best_first=True, noise_allowance=4.0, deficit_quantile=_MEDIAN)),
+    ("+ smoothing σ = 8 × jitter",
+     C.IStrawParams(curve=C.CurveParams(), curve_test="alpha-beta", deficit_quantile=_MEDIAN)),
+    ("+ α/β test: β against its neighbours' (last session's default)",
+     C.IStrawParams(curve_test="alpha-beta", deficit_quantile=_MEDIAN)),
+    ("+ curve test: the turn rule (TURN_RULE)", C.IStrawParams(deficit_quantile=_MEDIAN)),
+    ("+ deficit: lower quartile, not median (default)", C.IStrawParams()),
     ("alt: published + fixed smoothing σ = S", dataclasses.replace(_P, smooth_spacing=1.0)),
     ("alt: default + noise-aware spacing S ≥ jitter / 0.1", C.IStrawParams(noise_spacing=0.1)),
+    ("alt: default with the α/β test", C.IStrawParams(curve_test="alpha-beta")),
 ]
 #: The independent test on 3,024 real stylus strokes (issue 23), corner-count criterion.
 REAL_STROKES = {"polygons": {"istraw": 0.610, "shortstraw": 0.774}, "curves": {"istraw": 0.611, "shortstraw": 0.0}}

@@ -9,7 +9,9 @@ Jittered outlines (issue 23): the simulator's true contour traced by the
 evaluation hand of ``scripts/hand_strokes.py`` (6–12 Hz tremor + white noise)
 at 1 and 2 px RMS, three draws per participant from the evaluation seeds;
 the worst armpit/crotch error of the draws, in resampling intervals, per
-participant, with the segmentation's defaults.
+participant (every participant, also those the pipeline refuses: the true
+contour needs no pipeline), with the segmentation's defaults and with the
+dissertation's corner rule (``corner_smoothing=0``).
 """
 from __future__ import annotations
 
@@ -29,10 +31,11 @@ JITTER_DRAWS = 3
 
 
 def _segmentation_modes() -> dict:
-    """The segmentation measured on jittered outlines: its defaults (the dissertation's walk and corner rule)."""
+    """The segmentation measured on jittered outlines: its defaults, and the dissertation's corner rule (no
+    smoothing at the contour's jitter)."""
     from humanmodel_addon.core.segmentation import SegmentationParams
 
-    return {"defaults": SegmentationParams()}
+    return {"defaults": SegmentationParams(), "dissertation": SegmentationParams(corner_smoothing=0.0)}
 
 
 def _jittered_errors(capture, truth, participant: int, rms: float, params) -> float:
@@ -74,16 +77,22 @@ def run(ctx) -> Section:
     rows, table = [], []
     errors_px, errors_iv, times, errors_true = [], [], [], []
     errors_jittered: dict[str, list[float]] = {}
+    for i, (capture, truth) in enumerate(people):
+        for mode, params in _segmentation_modes().items():
+            for rms in JITTER_RMS_PX:
+                errors_jittered.setdefault(f"{mode}/true contour jittered {rms:g} px RMS", []).append(
+                    _jittered_errors(capture, truth, i, rms, params))
     for i, ((capture, truth), res) in enumerate(zip(people, ours)):
+        jit = {k: v[i] for k, v in errors_jittered.items()}
         if isinstance(res, Exception):
-            rows.append({"participant": i + 1, "error": str(res)})
+            rows.append({"participant": i + 1, "error": str(res), "corner_error_intervals_max_jittered": jit})
             table.append([i + 1, "FAILED: " + str(res)[:60], "", "", "", "", ""])
             continue
         t0 = time.perf_counter()
         try:
             seg = segment_capture_contour(res.contour, capture)
         except HumanModelError as err:  # a participant the segmentation cannot cut is a result, not a crash
-            rows.append({"participant": i + 1, "error": str(err)})
+            rows.append({"participant": i + 1, "error": str(err), "corner_error_intervals_max_jittered": jit})
             table.append([i + 1, "FAILED: " + str(err)[:60], "", "", "", "", ""])
             continue
         times.append(time.perf_counter() - t0)
@@ -104,10 +113,6 @@ def run(ctx) -> Section:
             errors_true.extend(e / seg_t.interval for e in errs_t.values())
         except HumanModelError:
             errs_t = {n: float("nan") for n, _ in CORNERS}
-        jit = {f"{mode}/true contour jittered {rms:g} px RMS": _jittered_errors(capture, truth, i, rms, params)
-               for mode, params in _segmentation_modes().items() for rms in JITTER_RMS_PX}
-        for key, value in jit.items():
-            errors_jittered.setdefault(key, []).append(value)
         rows.append({"participant": i + 1, "paths": [len(p) for p in seg.paths], "order_ok": ok,
                      "interval_px": seg.interval, "corner_error_px": errs, "corner_error_px_true_contour": errs_t,
                      "corner_error_intervals_max_jittered": jit, "warnings": list(seg.warnings)})

@@ -88,6 +88,7 @@ def test_jitter_contour_keeps_point_order_and_adds_the_asked_rms():
 # --- the corner finders on jittered strokes -----------------------------------
 
 from humanmodel_addon.core import corners as C  # noqa: E402
+from humanmodel_addon.core.errors import HumanModelError  # noqa: E402
 from humanmodel_addon.core.evaluation_corners import match_corners  # noqa: E402
 
 SHAKY = dataclasses.replace(H.TUNING_HAND, jitter_px=(1.5, 1.5), hook_rate=0.0, integer_share=1.0)
@@ -161,3 +162,59 @@ def test_match_corners_along_a_given_arc():
     from humanmodel_addon.core.errors import HumanModelError
     with pytest.raises(HumanModelError, match="arc"):
         match_corners(pts, [0, 9], [0, 9], arc=arc[::-1])
+
+
+def _evenly(points, n):
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    s = np.linspace(0, arc[-1], n)
+    return np.column_stack([np.interp(s, arc, points[:, 0]), np.interp(s, arc, points[:, 1])])
+
+
+def test_turn_profile_sees_a_corner_at_every_arm_and_no_turn_on_a_circle():
+    corner = _evenly(np.array([[0.0, 0.0], [100.0, 0.0], [100.0, 100.0]]), 81)  # the corner at index 40
+    for arm in (3, 6, 12):
+        for degree in (1, 2):
+            turn = C.turn_profile(corner, arm, degree)
+            assert abs(abs(turn[40]) - 90.0) < 1e-6 and np.all(np.isnan(turn[:arm]))
+            assert np.nanmax(np.abs(np.delete(turn, range(40 - arm, 41 + arm)))) < 1e-6  # straight arms
+    t = np.linspace(0, 2 * np.pi, 121)
+    circle = np.column_stack([100 * np.cos(t), 100 * np.sin(t)])  # 3 degrees between points
+    assert np.nanmax(np.abs(C.turn_profile(circle, 6, 2))) < 0.5  # a third-order remainder
+    line_turn = np.nanmedian(np.abs(C.turn_profile(circle, 6, 1)))
+    assert abs(line_turn - 6 * 3.0) < 1.0  # a line's arms turn by the bend between their middles
+
+
+def test_corner_rule_and_its_candidates():
+    rule = C.CornerRule(bias=-1.0, weights=(2.0, 0.0), mean=(0.0, 5.0), scale=(1.0, 2.0))
+    assert rule.keeps(np.array([[1.0, 0.0], [0.2, 9.0]])).tolist() == [True, False]
+    s = H.draw_hand_stroke(_square_from_mid_edge(), np.random.default_rng(3), SHAKY, size=250.0, rotation=0.1)
+    found = C.rule_candidates(s.points, s.times)
+    assert len(found) == 2  # both resamplings
+    for raw, features in found:
+        assert features.shape == (len(raw), len(C.RULE_FEATURES)) and np.all(np.isfinite(features))
+        assert np.all((raw > 0) & (raw < len(s.points) - 1))
+    with pytest.raises(HumanModelError, match="curve_test"):
+        C.istraw(s.points, params=C.IStrawParams(curve_test="angles"))
+
+
+def test_the_turn_rule_keeps_a_line_to_arc_corner_the_alpha_beta_test_deletes():
+    """A P: the pen runs up a straight stem and turns 90 degrees into the bowl (issue 23's curve test)."""
+    from stroke_data import CURVE_SHAPES
+
+    rng = np.random.default_rng(5)
+    strokes = [H.draw_hand_stroke(CURVE_SHAPES["P"](), rng, SHAKY, size=300.0) for _ in range(6)]
+    turns = [match_corners(s.points, C.istraw(s.points, s.times), s.corners, arc=s.arc).correct for s in strokes]
+    alpha_beta = [match_corners(s.points, C.istraw(s.points, s.times, params=C.IStrawParams(curve_test="alpha-beta")),
+                                s.corners, arc=s.arc).correct for s in strokes]
+    assert sum(turns) > sum(alpha_beta)
+
+
+def test_the_rule_is_fitted_by_the_script(tmp_path):
+    import fit_corner_rule
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(400, 2))
+    y = (x[:, 0] - 0.5 * x[:, 1] > 0.2).astype(float)
+    rule = fit_corner_rule.fit_logistic(x, y, penalty=1e-3)
+    assert np.mean(rule.keeps(x) == (y > 0)) > 0.97
