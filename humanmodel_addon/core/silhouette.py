@@ -45,6 +45,10 @@ class SilhouetteParams:
         instead of a standing-target calibration (see :mod:`.rough_mask`).
     max_shift, shift_step : float
         Search range (± pixels) and step of the estimated shift.
+    max_side_difference : float
+        The estimated shifts of the person's two sides differ by at most this
+        many pixels (eq. 5.1's ``r``, the difference the dissertation measured
+        across a person; see :func:`.rough_mask.estimate_side_shifts`).
     second_person_fraction : float
         A second body-mask component this large relative to the largest is a
         second person (an error); smaller ones are islands and are dropped.
@@ -126,6 +130,7 @@ class SilhouetteParams:
     estimate_shift: bool = True
     max_shift: float = 10.0
     shift_step: float = 0.5
+    max_side_difference: float = 4.0
     second_person_fraction: float = 0.2
     max_hole_fraction: float = 0.02
     trimap_window: int = 7
@@ -463,7 +468,8 @@ def rough_silhouette(capture: Capture, *, params: SilhouetteParams = SilhouetteP
     when it is given a contour, so the skeleton still meets the image.
     """
     return rough_mask(capture, r=params.shift_r, estimate_shift=params.estimate_shift, max_shift=params.max_shift,
-                      shift_step=params.shift_step, second_person_fraction=params.second_person_fraction,
+                      shift_step=params.shift_step, max_side_difference=params.max_side_difference,
+                      second_person_fraction=params.second_person_fraction,
                       max_hole_fraction=params.max_hole_fraction)
 
 

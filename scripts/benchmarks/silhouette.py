@@ -29,8 +29,11 @@ from humanmodel_addon.core import silhouette as sil
 from humanmodel_addon.core.evaluation import contour_gap
 from humanmodel_addon.core.trimap import UNKNOWN
 
-GOAL_MEAN_DIFF = 0.8
-GOAL_MAX_DIFF = 1.2
+#: Issue 19's goals on the evaluation population (issue 16's were 0.8 / 1.2 px).
+GOAL_MEAN_DIFF = 0.35
+GOAL_MAX_DIFF = 0.6
+GOAL_MAX_GAP = 3.0
+GOAL_ABS_SIGNED = 0.1
 GOAL_SECONDS = 1.0
 
 
@@ -127,7 +130,10 @@ def run(ctx) -> Section:
     summary = {
         "ours_mean_diff": mean("ours_diff"), "ours_max_diff": float(max(p["ours_diff"] for p in P)),
         "ours_max_gap_px": float(max(p["ours_max_gap"] for p in P)), "ours_mean_max_gap_px": mean("ours_max_gap"),
-        "ours_mean_signed_px": mean("ours_signed"), "raw_max_gap_px": float(max(p["raw_max_gap"] for p in P)),
+        "ours_mean_signed_px": mean("ours_signed"),
+        "ours_worst_abs_signed_px": float(max(abs(p["ours_signed"]) for p in P)),
+        "participants_gap_within_goal": int(sum(p["ours_max_gap"] <= GOAL_MAX_GAP for p in P)),
+        "raw_max_gap_px": float(max(p["raw_max_gap"] for p in P)),
         "ours_alt_mean_diff": mean("ours_alt_diff"),
         "raw_mean_diff": mean("raw_diff"), "cf_mean_diff": mean("cf_diff"),
         "ours_mean_sad": mean("ours_sad_mse", 0), "raw_mean_sad": mean("raw_sad_mse", 0),
@@ -150,6 +156,11 @@ def run(ctx) -> Section:
          "met" if summary["ours_mean_diff"] <= GOAL_MEAN_DIFF else "NOT met"],
         ["max Diff (ours), px", summary["ours_max_diff"], f"<= {GOAL_MAX_DIFF}",
          "met" if summary["ours_max_diff"] <= GOAL_MAX_DIFF else "NOT met"],
+        ["largest contour gap (ours, every participant), px", summary["ours_max_gap_px"], f"<= {GOAL_MAX_GAP}",
+         ("met" if summary["ours_max_gap_px"] <= GOAL_MAX_GAP else
+          f"NOT met ({summary['participants_gap_within_goal']} of {len(P)} participants within)")],
+        ["worst per-participant |signed bias| (ours), px", summary["ours_worst_abs_signed_px"],
+         f"<= {GOAL_ABS_SIGNED}", "met" if summary["ours_worst_abs_signed_px"] <= GOAL_ABS_SIGNED else "NOT met"],
         ["time per capture (ours, trimap+matting+post), s", summary["ours_max_seconds"], f"<= {GOAL_SECONDS} (max)",
          "met" if summary["ours_max_seconds"] <= GOAL_SECONDS else "NOT met"],
         ["ours faster than pymatting cf (mean s)", summary["ours_mean_seconds"],

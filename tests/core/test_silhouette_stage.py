@@ -86,6 +86,25 @@ def test_silhouette_estimated_shift_recovers_a_known_offset():
     assert r.shift_right == pytest.approx(3.0, abs=0.75)
 
 
+def test_silhouette_one_sides_lookalike_background_does_not_pull_its_shift_away():
+    # the background beside the person's left third takes the person's colour for 6 px: that side's own best
+    # fit is a background edge far out; chosen together, the two sides stay within eq. 5.1's r of each other
+    cap, alpha = _capture(shift=3)
+    true = alpha >= 0.5
+    color = cap.color.copy()
+    cols = np.nonzero(true.any(axis=0))[0]
+    for y in range(H):
+        xs = np.nonzero(true[y])[0]
+        if len(xs) and xs[0] < cols[0] + (cols[-1] - cols[0]) / 3:
+            color[y, max(0, xs[0] - 6):xs[0]] = color[y, xs[0] + 1]
+    cap = dataclasses.replace(cap, color=color)
+    alone = rough_mask(cap, estimate_shift=True, max_side_difference=100.0)
+    assert abs(alone.shift_left - alone.shift_right) > 8
+    r = rough_mask(cap, estimate_shift=True)
+    assert r.shift_left == pytest.approx(3.0, abs=0.75)
+    assert r.shift_right == pytest.approx(3.0, abs=0.75)
+
+
 def test_silhouette_shift_at_the_search_limit_is_a_calibration_error():
     # a wrong calibration puts the mask 25 px off: the best fit is at the 10 px limit, never silently used
     cap, _ = _capture(shift=25)
