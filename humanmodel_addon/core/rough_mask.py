@@ -362,15 +362,61 @@ def shift_columns(image: np.ndarray, a: float, b: float, fill) -> np.ndarray:
     return out
 
 
-def _out_of_view_error(outside: int, color_shape: tuple) -> HumanModelError:
+#: Share of the depth image's person mapping outside the colour image from which the calibration, not the
+#: person's place, is blamed (a person at the colour image's edge loses a hand or a foot: a few percent).
+MISALIGNED_SHARE = 0.25
+
+#: Body-mask pixels on one edge of the depth image from which the person counts as cut by it (a few are
+#: sensor noise at the frame's edge).
+BORDER_CUT_PIXELS = 5
+
+
+def _out_of_view_error(outside: int, color_shape: tuple, total: int) -> HumanModelError:
     H, W = color_shape
+    share = outside / max(total, 1)
+    if share >= MISALIGNED_SHARE:
+        # the depth image holds the whole person (checked before): most of them landing outside the colour image
+        # is a calibration that does not fit these images, not a person at the edge of the view
+        return HumanModelError(
+            f"the person reaches beyond the color image's border: {100 * share:.0f}% of the person's depth pixels "
+            f"map outside the {W}x{H} color image although the depth image holds the whole person, so colour and "
+            "depth do not line up: check the calibration (the device, driver and image sizes it was chosen for) "
+            "or the capture's depth-to-colour map")
     return HumanModelError(f"the person reaches beyond the color image's border: {outside} body pixels map outside "
                            f"the {W}x{H} color image; expected the whole person in view with background around "
                            "them (if they were, the capture's calibration does not fit its cameras)")
 
 
+def check_not_cut_by_border(body: np.ndarray, *, min_pixels: int = BORDER_CUT_PIXELS) -> None:
+    """Refuse a person the depth image's own border cuts.
+
+    The depth camera sees a narrower or offset view than the colour camera:
+    a person cut by the depth image's edge can map wholly inside the colour
+    image and would otherwise be modelled without the part the sensor never saw.
+
+    Parameters
+    ----------
+    body : (h, w) bool
+        The body mask on the depth image (pixels with depth).
+    min_pixels : int
+        Pixels on one edge from which it counts as a cut.
+
+    Raises
+    ------
+    HumanModelError
+        Naming the edges that cut the person.
+    """
+    edges = {"left": body[:, 0], "right": body[:, -1], "top": body[0, :], "bottom": body[-1, :]}
+    cut = [name for name, line in edges.items() if int(np.count_nonzero(line)) >= min_pixels]
+    if cut:
+        raise HumanModelError(
+            f"the person touches the {' and '.join(cut)} border{'s' if len(cut) > 1 else ''} of the depth image: "
+            "part of them is out of the sensor's view; expected the whole person in view with some space around "
+            "them (step toward the middle of the view, or further from the sensor) and capture again")
+
+
 def check_person_in_color_view(capture: Capture) -> None:
-    """Refuse a capture whose body-mask pixels map outside the color image.
+    """Refuse a person the depth image's border cuts, or whose body-mask pixels map outside the color image.
 
     A person cut by the color image's border (or a calibration that maps
     them off it) has an outline and a skeleton that are partly guessed, so
@@ -380,12 +426,15 @@ def check_person_in_color_view(capture: Capture) -> None:
     Raises
     ------
     HumanModelError
-        "the person reaches beyond the color image's border: N body pixels
-        map outside the W x H color image; ...".
+        "the person touches the ... border of the depth image ..." (see
+        :func:`check_not_cut_by_border`), or "the person reaches beyond the
+        color image's border: ..." (blaming the calibration when most of the
+        person maps off the image).
     """
     body = np.asarray(capture.body_index, dtype=bool) & (capture.depth > 0)
     if not body.any():
         return  # an empty mask is the silhouette stage's error, with its own message
+    check_not_cut_by_border(body)
     xy, _ = map_depth_to_color(capture, fallback_depth=float(np.median(capture.depth[body])) / 1000.0)
     H, W = capture.color.shape[:2]
     px, py = xy[..., 0][body], xy[..., 1][body]
@@ -393,7 +442,7 @@ def check_person_in_color_view(capture: Capture) -> None:
     px, py = np.rint(px[ok]), np.rint(py[ok])
     outside = int(np.count_nonzero((px < 0) | (px >= W) | (py < 0) | (py >= H)))
     if outside > 0:
-        raise _out_of_view_error(outside, (H, W))
+        raise _out_of_view_error(outside, (H, W), int(np.count_nonzero(body)))
 
 
 def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True, max_shift: float = 10.0,
@@ -440,6 +489,7 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
         raise HumanModelError(f"body_index shape {body.shape} differs from the depth image's {capture.depth.shape}")
     if not (body & (capture.depth > 0)).any():
         raise HumanModelError("no person in the body mask: no body-index pixel has depth")
+    check_not_cut_by_border(body & (capture.depth > 0))
     H, W = capture.color.shape[:2]
     h, w = body.shape
     if fill_radius is None:
@@ -449,7 +499,7 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
     xy, z = map_depth_to_color(capture, fallback_depth=person_depth)
     mapped, depth, outside = splat_to_color(xy, z, body, (H, W), fill_radius=fill_radius)
     if outside > 0:
-        raise _out_of_view_error(outside, (H, W))
+        raise _out_of_view_error(outside, (H, W), int(np.count_nonzero(body & (capture.depth > 0))))
     person0 = clean_person(mapped, second_person_fraction=second_person_fraction,
                            max_hole_fraction=max_hole_fraction)
     cols = np.nonzero(person0.any(axis=0))[0]
