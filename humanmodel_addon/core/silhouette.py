@@ -117,25 +117,6 @@ class SilhouetteParams:
         contour gap 18.6 -> 5.5 px, Diff not worse; 4 cm let the matte wander).
     depth_core_px, depth_gap_m, lost_part_px
         See ``keep_depth_parts``.
-    end_core_px : int
-        Within ``end_region_m`` of the hands and feet the depth-certain person
-        is the rough mask eroded by this many pixels instead of
-        ``depth_core_px``: a finger a few pixels wide has no core left after
-        two erosions, so the matte could cut it where the depth still sees it.
-    separation_low, separation_high, separation_sigma : float
-        Where the colours of the pair the matte chose for a pixel (foreground
-        and background sample, RGB 0..1, Euclidean distance) are closer than
-        ``separation_low``, colour cannot tell the person from what is behind
-        (a skin-coloured hand over a skin-coloured wall) and the alpha there is
-        the depth's: the rough mask softened by a 1 px Gaussian. Between the
-        two thresholds the two are blended linearly, above ``separation_high``
-        the matte stands; the weights are smoothed by ``separation_sigma``
-        pixels. ``separation_high = 0`` turns it off. Not in the dissertation.
-        Chosen on ``scripts/simulate.py --preset evaluation --seed 101/102``
-        and the tuning population, together with ``end_core_px = 1``: mean
-        Diff 0.486 -> 0.469 px over the three, worst 0.98 -> 0.91 px (0.470 /
-        0.89 px with ``end_core_px = 0``, which also moves outlines where colour
-        and depth agree).
     lost_part_beyond_px : float
         A certain piece outside the matte counts as a lost part only when it
         reaches this far (pixels) beyond the matte's edge; thinner slivers
@@ -175,10 +156,6 @@ class SilhouetteParams:
     depth_floor: bool = True
     end_band_m: float = 0.02
     end_region_m: float = 0.15
-    end_core_px: int = 1
-    separation_low: float = 0.05
-    separation_high: float = 0.15
-    separation_sigma: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -267,44 +244,6 @@ def depth_certain_person(mask: np.ndarray, depth: np.ndarray, *, core_px: int = 
     far = cv2.dilate(background, np.ones((window, window), np.uint8))
     with np.errstate(invalid="ignore"):
         return core & np.isfinite(depth) & (far - depth >= gap_m)
-
-
-def blend_matte_with_depth(alpha: np.ndarray, matte, color: np.ndarray, rough: np.ndarray, *, low: float,
-                           high: float, sigma: float = 1.0) -> np.ndarray:
-    """The matte where colour separates person and background, the depth's outline where it cannot.
-
-    Parameters
-    ----------
-    alpha : (H, W) float32
-        The matte, 0..1.
-    matte : matting.MattingResult
-        Its chosen foreground / background sample per unknown pixel.
-    color : (H, W, 3) uint8
-    rough : (H, W) bool
-        The rough (depth) mask in colour space.
-    low, high : float
-        Colour distance (RGB 0..1, Euclidean) between a pixel's chosen
-        foreground and background samples below which the depth's alpha is
-        used, and above which the matte's is; linear in between.
-    sigma : float
-        Gaussian smoothing of the weights, pixels (0: none).
-
-    Returns
-    -------
-    (H, W) float32
-    """
-    if high <= low:
-        raise HumanModelError(f"separation thresholds must rise: got low {low}, high {high}")
-    img = color.astype(np.float32) / 255.0
-    fx, fy = matte.fg_xy.T
-    bx, by = matte.bg_xy.T
-    ux, uy = matte.unknown_xy.T
-    weight = np.ones(alpha.shape, np.float32)
-    weight[uy, ux] = np.clip((np.linalg.norm(img[fy, fx] - img[by, bx], axis=1) - low) / (high - low), 0.0, 1.0)
-    if sigma > 0:
-        weight = cv2.GaussianBlur(weight, (0, 0), sigma)
-    depth_alpha = cv2.GaussianBlur(rough.astype(np.float32), (0, 0), 1.0)
-    return (weight * alpha + (1.0 - weight) * depth_alpha).astype(np.float32)
 
 
 #: The part a lost piece belongs to, by the nearest projected joint.
@@ -575,19 +514,12 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     if head_xy is not None and capture.calibration is not None:
         halfwidth = params.head_halfwidth_m * capture.calibration.color.fx / head_z
     alpha = matte.alpha
-    if params.separation_high > 0:
-        alpha = blend_matte_with_depth(alpha, matte, capture.color, rough.mask, low=params.separation_low,
-                                       high=params.separation_high, sigma=params.separation_sigma)
     smoothed, mask, pts, normals = contour_from_alpha(alpha, params=params, head_xy=head_xy,
                                                       head_halfwidth=halfwidth)
     warnings: list[str] = []
     if params.keep_depth_parts:
         certain = depth_certain_person(rough.mask, rough.depth, core_px=params.depth_core_px,
                                        gap_m=params.depth_gap_m)
-        if wide is not None and params.end_core_px < params.depth_core_px:
-            # a finger is narrower than two erosions: around the hands and feet the core is eroded less
-            certain = certain | (wide & depth_certain_person(rough.mask, rough.depth, core_px=params.end_core_px,
-                                                             gap_m=params.depth_gap_m))
         n, lab, stats, _ = cv2.connectedComponentsWithStats((certain & ~mask).astype(np.uint8), connectivity=8)
         # a lost part reaches well beyond the matte's edge; a sliver along it is only the two edges disagreeing
         beyond = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)

@@ -236,57 +236,6 @@ def test_silhouette_a_hand_shorter_than_the_skeleton_predicts_is_named():
     assert short_part_warnings(arm, joints) == []
 
 
-def test_silhouette_a_finger_the_depth_sees_is_kept_though_no_core_survives_two_erosions(monkeypatch):
-    from humanmodel_addon.core import silhouette as stage
-
-    cap, _ = _capture(shift=0)
-    finger = np.zeros((H, W), np.uint8)
-    cv2.line(finger, (108, 58), (122, 68), 1, 3)  # a finger 3 px wide beyond the left wrist (image right)
-    finger = finger.astype(bool) & ~cap.body_index
-    body = cap.body_index | finger
-    cap = dataclasses.replace(cap, body_index=body, depth=np.where(body, 2000, 3500).astype(np.uint16))
-    pos = cap.joints.positions.copy()
-    pos[JOINT_NAMES.index("HandLeft")] = [(116 - W / 2) / F_PX * 2.0, (63 - H / 2) / F_PX * 2.0, 2.0]
-    cap = dataclasses.replace(cap, joints=Joints(pos, cap.joints.states))
-    assert not cv2.erode(body.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=2)[finger].any()
-    real = stage.global_sampling_matting
-
-    def finger_blind_matting(color, trimap, depth, **kwargs):
-        matte = real(color, trimap, depth, **kwargs)
-        cut = cv2.dilate(finger.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
-        return dataclasses.replace(matte, alpha=np.where(cut, 0.0, matte.alpha).astype(np.float32))
-
-    monkeypatch.setattr(stage, "global_sampling_matting", finger_blind_matting)
-    lost = extract_silhouette(cap, params=SilhouetteParams(end_core_px=2), seed=1)
-    kept = extract_silhouette(cap, seed=1)
-    assert lost.mask[finger].mean() < 0.2
-    assert kept.mask[finger].mean() > 0.8
-    assert any("left hand although the depth shows it" in w for w in kept.warnings), kept.warnings
-
-
-def test_matte_blended_with_depth_only_where_colour_cannot_separate():
-    from humanmodel_addon.core.matting import MattingResult
-    from humanmodel_addon.core.silhouette import blend_matte_with_depth
-
-    color = np.zeros((8, 8, 3), np.uint8)
-    color[:, :4] = (200, 150, 120)  # skin
-    color[:, 4:] = (205, 152, 118)  # a skin-coloured wall
-    color[6:, 4:] = (30, 60, 200)  # and a blue one below it
-    rough = np.zeros((8, 8), bool)
-    rough[:, :5] = True
-    alpha = np.full((8, 8), 0.25, np.float32)
-    unknown = np.array([[4, 1], [4, 7]])  # (x, y): one pixel by each wall
-    matte = MattingResult(alpha=alpha, cost=np.zeros((8, 8), np.float32), fg_xy=np.array([[2, 1], [2, 7]]),
-                          bg_xy=np.array([[6, 1], [6, 7]]), unknown_xy=unknown, n_fg=1, n_bg=1)
-    out = blend_matte_with_depth(alpha, matte, color, rough, low=0.05, high=0.15, sigma=0.0)
-    depth_alpha = cv2.GaussianBlur(rough.astype(np.float32), (0, 0), 1.0)
-    assert out[1, 4] == pytest.approx(depth_alpha[1, 4])  # skin against skin: the depth's outline
-    assert out[7, 4] == pytest.approx(0.25)  # skin against blue: the matte
-    assert out[3, 0] == pytest.approx(0.25)  # known pixels keep the matte
-    with pytest.raises(HumanModelError, match="separation thresholds must rise"):
-        blend_matte_with_depth(alpha, matte, color, rough, low=0.2, high=0.1)
-
-
 def test_silhouette_a_person_cut_by_the_depth_images_border_is_refused_though_inside_the_colour_image():
     # the depth camera's view ends at the person's left arm; mapped into colour the cut arm lands inside
     cap, _ = _capture(shift=0)
