@@ -7,7 +7,7 @@ import pytest
 
 from humanmodel_addon.core.capture import TRACKED, Calibration, Capture, Intrinsics, Joints
 from humanmodel_addon.core.errors import HumanModelError
-from humanmodel_addon.core.rough_mask import rough_mask
+from humanmodel_addon.core.rough_mask import check_person_in_color_view, rough_mask
 from humanmodel_addon.core.silhouette import SilhouetteParams, extract_silhouette
 from humanmodel_addon.core.skeleton import JOINT_NAMES
 
@@ -246,9 +246,10 @@ def test_silhouette_a_person_cut_by_the_depth_images_border_is_refused_though_in
     depth = np.where(body, 2000, 3500).astype(np.uint16)
     cal = dataclasses.replace(cap.calibration, depth=Intrinsics(F_PX, F_PX, W / 2 + 40, H / 2, W, H))
     cut = dataclasses.replace(cap, body_index=body, depth=depth, calibration=cal)
-    with pytest.raises(HumanModelError, match=r"the person touches the right border of the depth image: part of "
-                                              r"them is out of the sensor's view"):
-        extract_silhouette(cut)
+    for check in (extract_silhouette, check_person_in_color_view):  # the pipeline's first check says it too
+        with pytest.raises(HumanModelError, match=r"the person touches the right border of the depth image: part "
+                                                  r"of them is out of the sensor's view"):
+            check(cut)
 
 
 def test_silhouette_most_of_the_person_mapping_outside_the_colour_image_blames_the_calibration():
@@ -260,5 +261,5 @@ def test_silhouette_most_of_the_person_mapping_outside_the_colour_image_blames_t
                                               r"pixels map outside the 160x120 color image .* colour and depth do "
                                               r"not line up: check the calibration"):
         extract_silhouette(dataclasses.replace(cap, calibration=wrong))
-    with pytest.raises(HumanModelError, match=r"reaches beyond the color image's border: \d+ body pixels map outside"):
+    with pytest.raises(HumanModelError, match="the person touches the image border"):
         extract_silhouette(_capture(people=(30.0,))[0])  # a real person at the edge keeps its message
