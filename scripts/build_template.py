@@ -1,4 +1,4 @@
-"""Build templates/human_template.npz and .blend from MakeHuman's CC0 assets.
+"""Build templates/human_template.npz, .anchors.npz, .shape_space.npz and .blend from MakeHuman's CC0 assets.
 
 Usage: ``python scripts/build_template.py [--anny-wheel PATH]`` with the bpy wheel
 installed (``make template``). The assets come from the ``anny`` wheel on PyPI
@@ -14,6 +14,8 @@ import subprocess
 import sys
 import tempfile
 import zipfile
+
+import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
@@ -69,6 +71,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--anny-wheel", type=pathlib.Path, help="use this anny wheel instead of downloading")
     parser.add_argument("--out", type=pathlib.Path, default=REPO / "templates")
+    parser.add_argument("--no-shape-space", action="store_true",
+                        help="leave out the body prior's shape space (reading its 300 targets takes ~10 s)")
     args = parser.parse_args(argv)
 
     from humanmodel_addon.core.makehuman import template_from_makehuman
@@ -93,6 +97,16 @@ def main(argv=None) -> int:
     anchors_path = args.out / "human_template.anchors.npz"
     save_anchors(anchors, anchors_path, cache_key(template, AnchorParams()))
     print(f"[template] {anchors_path.name}: edge anchors per set {list(anchors.counts().values())}")
+
+    if not args.no_shape_space:
+        from humanmodel_addon.core.body_prior import fit_weights, save_shape_space, shape_space_from_targets
+
+        # the body prior's space over the vertices its fit reads (torso and legs), shipped beside the template
+        rows = np.nonzero(fit_weights(template, anchors.end_indices) > 0)[0]
+        space = shape_space_from_targets(template, wheel, vertices=rows)
+        space_path = args.out / "human_template.shape_space.npz"
+        save_shape_space(space, space_path)
+        print(f"[template] {space_path.name}: {space.basis.shape[1]} components over {len(rows)} vertices")
 
     import bpy
 

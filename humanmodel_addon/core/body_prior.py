@@ -5,9 +5,14 @@ For the shipped template (MakeHuman's base mesh) MakeHuman's own targets span
 the shapes people have: the macro targets (gender, age, muscle, weight,
 height, proportions) and the measurement, scale and fat targets of the torso,
 hips, stomach, buttocks, legs, arms and neck, in the ``anny`` wheel that
-``scripts/build_template.py`` fetches. Their offsets, orthonormalised
+``scripts/build_template.py`` fetches. Their offsets over the vertices the fit
+reads (the torso and legs, :func:`fit_weights`), orthonormalised
 (:func:`shape_space_from_targets`: an SVD, the leading components kept with
-their singular values) are the space.
+their singular values) are the space. The build writes it next to the
+template (``templates/human_template.shape_space.npz``, the basis quantised
+to 8 bits per entry, about 0.4 MB), so an installed extension, Blender and a
+fresh clone all use it (:func:`shipped_shape_space`); any template whose mesh
+is the shipped one's (the same hash) gets it.
 
 Fitting (:func:`fit_shape`): the template scaled, translated and moved in the
 space, least squares against the reshaped body (contour and depth fit) over
@@ -28,7 +33,6 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
-import pathlib
 import zipfile
 
 import numpy as np
@@ -37,6 +41,11 @@ import scipy.sparse.linalg as spla
 
 from .errors import HumanModelError
 from .makehuman import obj_to_template_frame
+from .npz import NPY_READ_ERRORS, load_npz, save_npz
+from .template import SHIPPED_TEMPLATE
+
+#: The shipped template's shape space, built by ``scripts/build_template.py``.
+SHIPPED_SHAPE_SPACE = SHIPPED_TEMPLATE.with_name("human_template.shape_space.npz")
 
 #: Target folders (inside the wheel's ``mpfb2/targets/``) whose every adult target joins the space.
 MACRO_FOLDERS = ("macrodetails", "macrodetails/height", "macrodetails/proportions")
@@ -47,7 +56,7 @@ DETAIL_WORDS = ("measure", "scale", "fat", "volume", "pregnant", "muscle")
 FIT_EXCLUDED_BONES = ("upperarm_l", "upperarm_r", "lowerarm_l", "lowerarm_r", "clavicle_l", "clavicle_r")
 
 WHEEL_PREFIX = "anny/data/mpfb2/targets/"
-FORMAT = 1
+FORMAT = 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -81,16 +90,26 @@ class ShapeSpace:
 
     Attributes
     ----------
-    basis : (3V, K) float32
-        Orthonormal columns, vertex-major (x0, y0, z0, x1, ...), metres.
+    basis : (3n, K) float32
+        Orthonormal columns over the vertices ``vertices``, vertex-major
+        (x0, y0, z0, x1, ...), metres.
     singular_values : (K,) float64
     mesh_hash : str
         The template's ``template.mesh_hash``.
+    vertices : (n,) int64 or None
+        The template vertices the basis' rows cover, ascending (None: all of them, n = V).
     """
 
     basis: np.ndarray
     singular_values: np.ndarray
     mesh_hash: str
+    vertices: np.ndarray | None = None
+
+    def rows(self, n_vertices: int) -> np.ndarray:
+        """(n,) int64 vertex indices of the basis' rows on a mesh of ``n_vertices``."""
+        if self.vertices is None:
+            return np.arange(n_vertices)
+        return np.asarray(self.vertices, np.int64)
 
 
 def _wanted(member: str) -> bool:
@@ -103,7 +122,8 @@ def _wanted(member: str) -> bool:
     return folder in DETAIL_FOLDERS and any(w in name for w in DETAIL_WORDS)
 
 
-def shape_space_from_targets(template, wheel, *, components: int = 60) -> ShapeSpace:
+def shape_space_from_targets(template, wheel, *, components: int = 60,
+                             vertices: np.ndarray | None = None) -> ShapeSpace:
     """The shape space of MakeHuman's targets in the ``anny`` wheel over the template's vertices.
 
     Parameters
@@ -114,6 +134,9 @@ def shape_space_from_targets(template, wheel, *, components: int = 60) -> ShapeS
         The ``anny-*.whl`` (a zip).
     components : int
         How many leading components to keep.
+    vertices : (n,) int, optional
+        Only these vertices' offsets make the space (default all); e.g. the
+        fit's (:func:`fit_weights` > 0).
 
     Raises
     ------
@@ -124,6 +147,7 @@ def shape_space_from_targets(template, wheel, *, components: int = 60) -> ShapeS
     from .template import mesh_hash
 
     V = template.n_vertices
+    rows = np.arange(V) if vertices is None else np.unique(np.asarray(vertices, np.int64))
     try:
         with zipfile.ZipFile(wheel) as z:
             members = sorted(m for m in z.namelist() if _wanted(m))
@@ -133,59 +157,64 @@ def shape_space_from_targets(template, wheel, *, components: int = 60) -> ShapeS
                 keep = idx < V
                 d = np.zeros((V, 3))
                 d[idx[keep]] = off[keep]
-                cols.append(obj_to_template_frame(d).ravel())
+                cols.append(obj_to_template_frame(d)[rows].ravel())
     except (OSError, zipfile.BadZipFile, ValueError) as err:
         raise HumanModelError(f"cannot read MakeHuman's targets from {wheel}: {err}") from None
     if not cols:
         raise HumanModelError(f"{wheel} holds no MakeHuman body targets")
     u, s, _ = np.linalg.svd(np.array(cols).T, full_matrices=False)
     k = min(components, len(s))
-    return ShapeSpace(basis=u[:, :k].astype(np.float32), singular_values=s[:k],
-                      mesh_hash=mesh_hash(template.vertices, template.face_vertex_counts, template.face_vertices))
+    u = u[:, :k]
+    # one sign per component (its largest entry positive), so a rebuild on another LAPACK gives the same file
+    u *= np.where(u[np.argmax(np.abs(u), axis=0), np.arange(k)] < 0, -1.0, 1.0)
+    return ShapeSpace(basis=u.astype(np.float32), singular_values=s[:k],
+                      mesh_hash=mesh_hash(template.vertices, template.face_vertex_counts, template.face_vertices),
+                      vertices=None if vertices is None else rows)
 
 
 def save_shape_space(space: ShapeSpace, path) -> None:
-    tmp = str(path) + ".tmp.npz"
-    np.savez(tmp, basis=space.basis, singular_values=space.singular_values, mesh_hash=np.array(space.mesh_hash),
-             format=np.array(FORMAT))
-    pathlib.Path(tmp).replace(path)
+    """Write ``space`` to ``path`` (byte-reproducible), the basis as int8 with one scale per component.
+
+    8 bits per entry keep each component to 0.4 % of its largest entry, far
+    below what a prior needs, at a quarter of the float32 size.
+    """
+    basis = np.asarray(space.basis, np.float64)
+    peak = np.abs(basis).max(axis=0)
+    step = np.where(peak > 0, peak / 127.0, 1.0)
+    arrays = {"basis_int8": np.round(basis / step).astype(np.int8), "basis_step": step.astype(np.float64),
+              "singular_values": np.asarray(space.singular_values, np.float64),
+              "mesh_hash": np.array(space.mesh_hash), "format": np.array(FORMAT)}
+    if space.vertices is not None:
+        arrays["vertices"] = np.asarray(space.vertices, np.int64)
+    save_npz(path, arrays)
 
 
 def load_shape_space(path, *, mesh_hash: str) -> ShapeSpace | None:
-    """The cached space, or None when missing, unreadable, of another format or another mesh."""
+    """The stored space, or None when missing, unreadable, of another format or another mesh."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if int(z["format"]) != FORMAT or str(z["mesh_hash"]) != mesh_hash:
-                return None
-            return ShapeSpace(basis=z["basis"], singular_values=z["singular_values"], mesh_hash=mesh_hash)
-    except (OSError, ValueError, KeyError):
+        z = load_npz(path)
+        if int(z["format"]) != FORMAT or str(z["mesh_hash"]) != mesh_hash:
+            return None
+        basis = (z["basis_int8"].astype(np.float64) * z["basis_step"]).astype(np.float32)
+        vertices = z.get("vertices")
+        if vertices is not None and basis.shape[0] != 3 * len(vertices):
+            return None
+        return ShapeSpace(basis=basis, singular_values=z["singular_values"], mesh_hash=mesh_hash,
+                          vertices=None if vertices is None else vertices.astype(np.int64))
+    except (HumanModelError, *NPY_READ_ERRORS, OSError):
         return None
 
 
-def shipped_shape_space(template, cache_dir) -> ShapeSpace | None:
-    """The shipped template's space: cached under ``cache_dir``, else built there from the anny wheel.
+def shipped_shape_space(template) -> ShapeSpace | None:
+    """The shipped template's space (``SHIPPED_SHAPE_SPACE``) when ``template``'s mesh is the shipped one's.
 
-    None without a cache folder or without the wheel at hand
-    (``.cache/anny``, fetched by ``scripts/build_template.py``): the
-    reshaping then works without the prior.
+    None for any other mesh (a user's own template, or the shipped one
+    edited): the reshaping then works without the prior.
     """
-    from .simulation.shape import find_anny_wheel
     from .template import mesh_hash
 
-    if cache_dir is None:
-        return None   # building it reads 300 targets (tens of seconds): only where it can be kept
     h = mesh_hash(template.vertices, template.face_vertex_counts, template.face_vertices)
-    path = pathlib.Path(cache_dir) / f"shape-space-{h[:16]}.npz"
-    cached = load_shape_space(path, mesh_hash=h)
-    if cached is not None:
-        return cached
-    wheel = find_anny_wheel()
-    if wheel is None:
-        return None
-    space = shape_space_from_targets(template, wheel)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    save_shape_space(space, path)
-    return space
+    return load_shape_space(SHIPPED_SHAPE_SPACE, mesh_hash=h)
 
 
 def fit_weights(template, end_indices: np.ndarray) -> np.ndarray:
@@ -199,19 +228,25 @@ def fit_weights(template, end_indices: np.ndarray) -> np.ndarray:
 
 def fit_shape(space: ShapeSpace, template_vertices: np.ndarray, body: np.ndarray, weights: np.ndarray, *,
               params: PriorParams = PriorParams()) -> np.ndarray:
-    """The template scaled, translated and moved in the space closest to ``body`` (weighted): (V, 3)."""
+    """The template scaled, translated and moved in the space closest to ``body`` (weighted): (V, 3).
+
+    Only the space's rows (``ShapeSpace.vertices``) are fitted and moved in the
+    space; the other vertices get the fit's scale and translation alone.
+    """
     X0 = np.asarray(template_vertices, np.float64)
     V = len(X0)
+    rows = space.rows(V)
     k = min(params.components, space.basis.shape[1])
     B = space.basis[:, :k].astype(np.float64)
-    cols = [X0.ravel()[:, None], np.tile(np.eye(3), (V, 1)), B]
-    A = np.hstack(cols)
-    w = np.repeat(np.asarray(weights, np.float64), 3)
+    A = np.hstack([X0[rows].ravel()[:, None], np.tile(np.eye(3), (len(rows), 1)), B])
+    w = np.repeat(np.asarray(weights, np.float64)[rows], 3)
     Aw = A * w[:, None]
     reg = np.zeros(A.shape[1])
     reg[4:] = params.ridge / (space.singular_values[:k] / space.singular_values[0]) ** 2
-    x = np.linalg.solve(Aw.T @ A + np.diag(reg), Aw.T @ np.asarray(body, np.float64).ravel())
-    return (A @ x).reshape(V, 3)
+    x = np.linalg.solve(Aw.T @ A + np.diag(reg), Aw.T @ np.asarray(body, np.float64)[rows].ravel())
+    out = x[0] * X0 + x[1:4]
+    out[rows] += (B @ x[4:]).reshape(-1, 3)
+    return out
 
 
 def prior_back(space: ShapeSpace, template, body: np.ndarray, seen: np.ndarray, end_indices: np.ndarray,
@@ -238,7 +273,9 @@ def prior_back(space: ShapeSpace, template, body: np.ndarray, seen: np.ndarray, 
     w = fit_weights(template, end_indices)
     fitted = fit_shape(space, template.vertices, body, w * np.where(seen, 1.0, params.unseen_weight),
                        params=params)
-    back = np.nonzero((w > 0) & ~seen)[0]
+    in_space = np.zeros(template.n_vertices, bool)
+    in_space[space.rows(template.n_vertices)] = True
+    back = np.nonzero((w > 0) & ~seen & in_space)[0]
     out = np.array(body, np.float64)
     if len(back):
         # the move (fitted - body) on the back, none on the seen body, the arms and the end

@@ -173,17 +173,17 @@ def prepare_template(template: Template | None = None, *, cache_dir: str | pathl
     template work. ``texture_layout=False`` leaves the layout to the first
     texture stage.
     """
-    shape_space = None
     if template is None:
         template = load_template(SHIPPED_TEMPLATE)
         anchors_path = anchors_path or SHIPPED_ANCHORS
-        if params.reshape.body_prior:
-            from .body_prior import shipped_shape_space
-
-            shape_space = shipped_shape_space(template, cache_dir)
     elif anchors_path is None and cache_dir is not None:
         anchors_path = pathlib.Path(cache_dir) / "anchors.npz"
     anchors = anchors_for(template, cache_path=anchors_path)
+    shape_space = None
+    if params.reshape.body_prior:  # the shipped template's (committed beside it); None for another mesh
+        from .body_prior import shipped_shape_space
+
+        shape_space = shipped_shape_space(template)
     encoding = template_encoding(template, anchors, cache_dir=cache_dir, params=params.reshape.mean_value)
     cache_dir = None if cache_dir is None else pathlib.Path(cache_dir)
     if texture_layout:  # at the side a Kinect v1 color image (640×480) is baked at

@@ -864,7 +864,8 @@ def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: n
         contour_vertices = decoded
         timings["depth_surface"] = time.perf_counter() - t0
         if (params.body_prior and not params.repose and shape_space is not None
-                and shape_space.basis.shape[0] == 3 * len(vertices)):
+                and shape_space.mesh_hash == mesh_hash(template.vertices, template.face_vertex_counts,
+                                                       template.face_vertices)):
             t0 = time.perf_counter()
             seen = surface.weights > 0
             seen[anchors.edge_indices] = True

@@ -56,14 +56,35 @@ def _assert_same_arrays(built: pathlib.Path, committed: pathlib.Path) -> None:
                 np.testing.assert_array_equal(x, y, err_msg=key)
 
 
+def _assert_same_leading_space(built: pathlib.Path, committed: pathlib.Path, leading: int = 20) -> None:
+    """Another LAPACK: the same vertices, singular values, and leading components to one 8-bit step.
+
+    The tail's nearly equal singular values may turn their components within
+    their span, so only the well-separated leading ones are compared entry by entry.
+    """
+    with np.load(built) as a, np.load(committed) as b:
+        assert sorted(a.files) == sorted(b.files)
+        np.testing.assert_array_equal(a["vertices"], b["vertices"])
+        np.testing.assert_allclose(a["singular_values"], b["singular_values"], rtol=1e-6)
+        diff = np.abs(a["basis_int8"][:, :leading].astype(int) - b["basis_int8"][:, :leading])
+        assert diff.max() <= 1
+
+
 def test_build_is_deterministic_and_matches_committed(tmp_path, scene):
     outs = []
     for run in ("a", "b"):
         out = tmp_path / run
-        subprocess.run([sys.executable, str(REPO / "scripts" / "build_template.py"), "--out", str(out)],
+        # the shape space (300 targets read) is built once: matching the committed one is the determinism check
+        extra = [] if run == "a" else ["--no-shape-space"]
+        subprocess.run([sys.executable, str(REPO / "scripts" / "build_template.py"), "--out", str(out), *extra],
                        check=True, cwd=REPO, capture_output=True)
         outs.append(out)
     committed = REPO / "templates"
+    name = "human_template.shape_space.npz"
+    if REFERENCE_NUMPY:
+        assert (outs[0] / name).read_bytes() == (committed / name).read_bytes(), f"{name} must be the committed one"
+    else:
+        _assert_same_leading_space(outs[0] / name, committed / name)
     for name in ("human_template.npz", "human_template.anchors.npz"):
         data = [(o / name).read_bytes() for o in (*outs, committed)]
         assert data[0] == data[1], f"{name} must be byte-identical across builds"
