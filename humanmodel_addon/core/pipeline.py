@@ -27,7 +27,7 @@ import numpy as np
 from .anchors import Anchors, anchors_for
 from .capture import Capture, rescale_pixels, validate_capture
 from .errors import HumanModelError
-from .measurements import derive_measures, measure_body, model_at_size
+from .measurements import camera_stretch, derive_measures, measure_body, model_at_size
 from .plausibility import PlausibilityParams, check_capture
 from .pose import PoseParams, match_pose, template_pose_ranges
 from . import reshaping
@@ -125,6 +125,10 @@ class PipelineResult:
         The body measurements of the real-size body, metres
         (``measurements.MEASUREMENT_NAMES``); None when the template has no
         measurement rules.
+    stretch : (3, 3) float64 or None
+        What the real size applies with ``scale``: the color camera's focal
+        error, measured by the silhouette stage, undone across the view
+        (``measurements.camera_stretch``; identity without a measured shift).
     """
 
     vertices: np.ndarray
@@ -139,6 +143,7 @@ class PipelineResult:
     capture: Optional[Capture] = None
     scale: float = 1.0
     measurements: Optional[dict] = None
+    stretch: Optional[np.ndarray] = None
 
 
 @dataclasses.dataclass
@@ -377,16 +382,17 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
 
     t0 = time.perf_counter()
     heads, tails = evaluate_bone_rules(template, result.vertices)
+    stretch = camera_stretch(result.placement.rotation, shift_line)
     measured = None
     if prepared.measures is not None:
         sized = model_at_size(template, result.vertices, result.placement.scale,
-                              feet=prepared.measures.foot_vertices)
+                              feet=prepared.measures.foot_vertices, stretch=stretch)
         measured = measure_body(prepared.measures, sized.vertices)
     yield step("rig", t0)
     return PipelineResult(vertices=result.vertices, bone_heads=heads, bone_tails=tails, silhouette=silhouette,
                           contour=np.asarray(contour), reshape=result, texture=tex, timings=timings,
                           warnings=warnings, capture=capture,
-                          scale=float(result.placement.scale), measurements=measured)
+                          scale=float(result.placement.scale), measurements=measured, stretch=stretch)
 
 
 def run(capture: Capture, prepared: PreparedTemplate | Callable[[], PreparedTemplate], *,

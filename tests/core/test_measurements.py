@@ -79,3 +79,23 @@ def test_a_bad_scale_is_refused(template, measures):
 
     with pytest.raises(HumanModelError, match="scale"):
         M.model_at_size(template, template.vertices, float("nan"))
+
+
+def test_a_long_color_focal_length_is_undone_at_real_size(template, measures):
+    """Fitted through a color camera whose focal length is 2 % long (slope b of the depth→color shift), the model
+    is 1 - b times the person across the view and true along it; the real size measures the person."""
+    from humanmodel_addon.core.camera import FRONT_VIEW_ROTATION
+
+    b = 0.0196
+    r = FRONT_VIEW_ROTATION
+    seen = template.vertices @ (r.T @ np.diag([1 - b, 1 - b, 1.0]) @ r).T
+    stretch = M.camera_stretch(r, (-2.5, b))
+    sized = M.model_at_size(template, seen, 1.0, feet=measures.foot_vertices, stretch=stretch)
+    got, want = M.measure_body(measures, sized.vertices), M.measure_body(measures, template.vertices)
+    for k in M.MEASUREMENT_NAMES:
+        assert got[k] == pytest.approx(want[k], rel=1e-9), k
+    np.testing.assert_allclose(M.camera_stretch(r, None), np.eye(3))
+    np.testing.assert_allclose(M.camera_stretch(r, (3.0, 0.0)), np.eye(3))
+    kept = M.model_at_size(template, seen, 1.0, feet=measures.foot_vertices, stretch=stretch, keep_template_size=True)
+    assert M.measure_body(measures, kept.vertices)["height"] == pytest.approx(
+        M.measure_body(measures, seen)["height"], abs=1e-12)
