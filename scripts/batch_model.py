@@ -5,11 +5,14 @@ Usage (Blender, or plain Python with the ``bpy`` wheel)::
     blender --background --factory-startup --python scripts/batch_model.py -- \\
         --capture DIR [--capture DIR ...] [--template FILE.blend] --out OUTDIR \\
         [--format blend glb fbx] [--overwrite] [--scheduler ADDRESS | --workers N] [--texture-size S]
+        [--keep-template-size]
     python scripts/batch_model.py --capture DIR ... --out OUTDIR
 
 Per capture it writes ``model.blend`` (rig, weights, texture packed), any requested exports (``model.glb`` with
 skins, ``model.fbx``), ``texture.png``, stage images, ``metrics.json``, ``report.html`` and, last, the completion
-marker ``humanmodel-done.json``. With one capture the files go into OUTDIR itself (``make demo`` wants
+marker ``humanmodel-done.json``. The model is written at the participant's real size in metres, standing on the
+rig's floor; ``--keep-template-size`` keeps the template's size (the scale applied is in ``metrics.json`` and the
+report either way). With one capture the files go into OUTDIR itself (``make demo`` wants
 ``out/demo/model.blend``); with several, into distinct ``OUTDIR/<capture folder name>[-k]/`` folders. The run's
 table goes to ``OUTDIR/results.csv`` and ``results.json``.
 
@@ -71,6 +74,8 @@ def parse_args(argv=None):
                    help="LocalCluster worker processes (default: one per core, here %(default)s); 0: this process")
     p.add_argument("--retries", type=int, default=1, metavar="N", help="tries again of a failed capture (default 1)")
     p.add_argument("--texture-size", type=int, default=2048, metavar="S", help="texture atlas side in texels")
+    p.add_argument("--keep-template-size", action="store_true",
+                   help="write the model at the template's size instead of the participant's real size")
     args = p.parse_args(_argv(argv))
     if args.workers < 0 or args.retries < 0:
         p.error("--workers and --retries must be 0 or more")
@@ -144,7 +149,8 @@ def _run(args, out: pathlib.Path) -> tuple:
         if stale:
             _say(f"removed {len(stale)} unfinished staging folder(s) a stopped run left in {out}")
         params = PipelineParams(texture_size=args.texture_size)
-        plan = cluster.plan(args.capture, out, overwrite=args.overwrite, formats=args.format, params=params)
+        plan = cluster.plan(args.capture, out, overwrite=args.overwrite, formats=args.format, params=params,
+                            keep_template_size=args.keep_template_size)
         for d in plan.duplicates:
             _say(f"{d} is listed more than once; modelled once")
         for row in plan.skipped:

@@ -249,6 +249,9 @@ class ApplyPlan:
         True: every face shows the new material (the faces' own material slots are stored for Reset);
         False: the material is only added as a slot (the user's materials stay on the faces).
     warnings : list of str
+    scale, real_scale : float
+        The scale written (1 with Keep Template Size) and the participant's size over the template's; both are
+        stored in the mesh's ``humanmodel_original`` metadata.
     """
 
     body: bpy.types.Object
@@ -263,6 +266,8 @@ class ApplyPlan:
     uv_map: str
     warnings: list
     assign_faces: bool = True
+    scale: float = 1.0
+    real_scale: float = 1.0
 
 
 def _from_template(scene_template):
@@ -374,7 +379,8 @@ def plan_apply(body: bpy.types.Object, rig: bpy.types.Object, scene_template, re
                         "capture's color image through the camera-projection UV map")
     return ApplyPlan(body=body, rig=rig, vertices=new, bone_names=names, heads_local=heads_local,
                      tails_local=tails_local, camera_uv=camera_uv, image_name=image_name, image_pixels=pixels,
-                     uv_map=uv_map, warnings=warnings, assign_faces=assign_faces)
+                     uv_map=uv_map, warnings=warnings, assign_faces=assign_faces, scale=float(sized.scale),
+                     real_scale=float(sized.real_scale))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -678,7 +684,7 @@ def _write(journal: Journal, plan: ApplyPlan) -> list:
 
     meta = {"had_shape_keys": had_keys, "key_names": key_names, "template_key": template_key.name,
             "camera_uv": camera_layer, "material": material, "material_slot": slot,
-            "n_vertices": len(mesh.vertices)}
+            "n_vertices": len(mesh.vertices), "scale": plan.scale, "real_scale": plan.real_scale}
     _set_prop(journal, mesh, PROP_META, json.dumps(meta))
     _set_prop(journal, mesh, PROP_CO, np.asarray(stored, np.float64).ravel())
     _set_prop(journal, rig.data, PROP_BONES,

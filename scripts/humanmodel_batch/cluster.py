@@ -49,7 +49,7 @@ class Plan:
     duplicates: list
 
 
-def plan(captures, out: pathlib.Path, *, overwrite: bool, formats, params) -> Plan:
+def plan(captures, out: pathlib.Path, *, overwrite: bool, formats, params, keep_template_size: bool = False) -> Plan:
     """Resolve and de-duplicate the captures, give each an output folder, skip the finished ones.
 
     One capture writes into ``out`` itself, several into ``out/<name>`` (distinct, see ``assign_folders``).
@@ -72,7 +72,8 @@ def plan(captures, out: pathlib.Path, *, overwrite: bool, formats, params) -> Pl
             skipped.append(row)
             continue
         jobs.append(Job(capture=str(cap), folder=str(folder), out=str(out), name=folder.name if folder != out
-                        else cap.name, formats=tuple(formats), params=params))
+                        else cap.name, formats=tuple(formats), params=params,
+                        keep_template_size=keep_template_size))
     return Plan(jobs=jobs, skipped=skipped, duplicates=duplicates)
 
 

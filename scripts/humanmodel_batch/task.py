@@ -83,6 +83,7 @@ class Job:
     name: str
     formats: tuple = ("blend",)
     params: object = None
+    keep_template_size: bool = False
 
 
 # --------------------------------------------------------------------------------------------------
@@ -239,12 +240,15 @@ def _model_capture(job: Job, shared: SharedTemplate) -> dict:
         staging = outputs.new_staging(pathlib.Path(job.out), job.name)
         images = _write_images(staging, result, capture)
         warnings = [*shared.user.warnings, *load_warnings, *result.warnings]
-        warnings += _write_blender(staging, shared, result, capture, job.formats)
+        warnings += _write_blender(staging, shared, result, capture, job.formats,
+                                   keep_template_size=job.keep_template_size)
+        applied = 1.0 if job.keep_template_size else float(result.scale)
         metrics = {"capture": job.capture, "vertices": int(len(result.vertices)),
                    "bones": int(len(result.bone_heads)), "timings_s": dict(result.timings),
                    "total_s": float(sum(result.timings.values())), "warnings": warnings,
                    "texture": "baked" if result.texture is not None else "capture color on camera UVs",
-                   "truth": measured, "scale": float(result.scale),   # written at the participant's real size
+                   "truth": measured, "scale": applied, "real_scale": float(result.scale),
+                   "keep_template_size": bool(job.keep_template_size),
                    "measurements_cm": in_cm(result.measurements) if result.measurements else {}}
         outputs.write_new_file(staging / "metrics.json", _json(metrics))
         outputs.write_new_file(staging / "report.html", _report_html(job.name, metrics, images).encode())
@@ -346,7 +350,8 @@ def _quiet_worker_exit() -> None:
     atexit.register(silence)
 
 
-def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, capture, formats) -> list:
+def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, capture, formats, *,
+                   keep_template_size: bool = False) -> list:
     """The model in a fresh scene: template loaded, the result applied, saved and exported into ``staging``."""
     bpy = import_bpy()
 
@@ -357,7 +362,8 @@ def _write_blender(staging: pathlib.Path, shared: SharedTemplate, result, captur
     frame = {} if shared.to_template is None else {"to_template": shared.to_template}  # a rig's units, facing
     scene_template = user_template.SceneTemplate(body=body, rig=rig, user=shared.user, uv_layer=shared.uv_layer,
                                                  key=shared.key, **frame)
-    warnings = model_io.apply_result(body, rig, scene_template, result, capture)
+    warnings = model_io.apply_result(body, rig, scene_template, result, capture,
+                                     keep_template_size=keep_template_size)
     for img in bpy.data.images:
         if img.name in (model_io.TEXTURE_IMAGE, model_io.CAMERA_IMAGE) and img.packed_file is None:
             img.pack()
@@ -488,6 +494,15 @@ def _one_line(err: BaseException) -> str:
     return (lines[0] if lines else type(err).__name__).removeprefix("Error: ")
 
 
+def _size_sentence(metrics: dict) -> str:
+    """The report's line on the size the model was written at (the measurements are always the participant's)."""
+    real = metrics.get("real_scale", metrics.get("scale", 1.0))
+    if metrics.get("keep_template_size"):
+        return (f"Written at the template's size (--keep-template-size); the participant is {real:.3f} times the "
+                "template's. The measurements are the participant's.")
+    return f"Written at the participant's real size: {real:.3f} times the template's."
+
+
 def _report_html(name: str, metrics: dict, images: dict) -> str:
     rows = "".join(f"<tr><td>{html.escape(k)}</td><td>{v:.3f} s</td></tr>"
                    for k, v in metrics.get("timings_s", {}).items())
@@ -506,8 +521,7 @@ padding:2px 8px}}figure{{display:inline-block;margin:4px}}img{{max-width:320px}}
 <body><h1>HumanModel: {html.escape(name)}</h1>
 <p>{metrics["vertices"]} vertices, {metrics["bones"]} bones; total {metrics["total_s"]:.2f} s.</p>
 <h2>Stages</h2>{imgs}
-<h2>Measurements</h2><p>Written at the participant's real size: {metrics.get("scale", 1.0):.3f} times the
-template's.</p><table>{sizes or "<tr><td>none (the template has no measurement rules)</td></tr>"}</table>
+<h2>Measurements</h2><p>{html.escape(_size_sentence(metrics))}</p><table>{sizes or "<tr><td>none (the template has no measurement rules)</td></tr>"}</table>
 <h2>Timings</h2><table>{rows}</table>
 <h2>Metrics (simulator truth)</h2><table>{mrows or "<tr><td>no truth/ folder in this capture</td></tr>"}</table>
 <h2>Warnings</h2><ul>{warns or "<li>none</li>"}</ul>

@@ -305,3 +305,31 @@ def test_a_template_with_a_scripted_driver_is_blocked_and_the_process_exits(sims
     assert (out / "model.blend").is_file() and (out / MARKER).is_file()
     assert not flag.exists(), "the template's Python driver ran"
     assert time.monotonic() - t0 < 300
+
+
+def test_keep_template_size_writes_the_template_size_and_says_so(modelled, sims, tmp_path, capsys, scene):
+    """The default writes the participant at real size; --keep-template-size the template's, with the scale in the
+    metrics, the report and the mesh's metadata."""
+    from humanmodel_addon.blender import model_io, template_io
+
+    out = tmp_path / "out"
+    code, _ = _main(capsys, "--capture", str(sims[1]), "--out", str(out), "--keep-template-size")
+    assert code == 0
+    real = json.loads((modelled / "metrics.json").read_text())
+    kept = json.loads((out / "metrics.json").read_text())
+    assert real["scale"] == real["real_scale"] != 1.0 and not real["keep_template_size"]
+    assert kept["scale"] == 1.0 and kept["keep_template_size"] and kept["real_scale"] == real["real_scale"]
+    assert "(--keep-template-size)" in (out / "report.html").read_text()
+    heights = []
+    for folder in (modelled, out):
+        with bpy.data.libraries.load(str(folder / "model.blend"), link=False) as (src, dst):
+            dst.objects = list(src.objects)
+        objs = [o for o in dst.objects if o is not None]
+        (body,) = template_io.find_tagged(objs, template_io.ROLE_BODY)
+        z = [v.co.z for v in body.data.vertices]
+        heights.append((max(z) - min(z), json.loads(body.data[model_io.PROP_META])["scale"]))
+        for o in objs:
+            bpy.data.objects.remove(o)
+    (h_real, s_real), (h_kept, s_kept) = heights
+    assert s_real == real["scale"] and s_kept == 1.0
+    assert h_real / h_kept == pytest.approx(real["scale"], rel=0.03)   # the scale, and the focal correction
