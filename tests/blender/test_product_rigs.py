@@ -55,7 +55,8 @@ def test_centimetre_rig_scaled_by_its_object(template_objects):
     st, applied = _run(body, rig, note="scaled by 0.01")
     world = _world(body, applied)
     height = world[:, 2].max() - world[:, 2].min()
-    truth = st.result.scale * (st.result.vertices[:, 2].max() - st.result.vertices[:, 2].min())   # at real size
+    real = st.result.scale * st.result.vertices @ np.asarray(st.result.stretch).T   # at real size
+    truth = real[:, 2].max() - real[:, 2].min()
     assert abs(height - truth) < 1e-3 and 1.0 < height < 2.2  # the person's height, in the scene's metres
 
 
@@ -65,7 +66,8 @@ def test_rig_facing_plus_y(template_objects):
     st, applied = _run(body, rig, note="faces +Y")
     # fitted facing -Y, written back facing where the rig faced: +Y in the scene
     world = _world(body, applied)
-    expected = st.result.scale * st.result.vertices @ np.diag([-1.0, -1.0, 1.0])   # at real size, on the floor
+    real = st.result.scale * st.result.vertices @ np.asarray(st.result.stretch).T   # at real size
+    expected = real @ np.diag([-1.0, -1.0, 1.0])   # on the floor
     expected[:, 2] += world[:, 2].min() - expected[:, 2].min()
     assert np.allclose(world, expected, atol=1e-4)
 

@@ -57,7 +57,7 @@ def _assert_same_arrays(built: pathlib.Path, committed: pathlib.Path) -> None:
 
 
 def _assert_same_leading_space(built: pathlib.Path, committed: pathlib.Path, leading: int = 20) -> None:
-    """Another LAPACK: the same vertices, singular values, and leading components to one 8-bit step.
+    """The same vertices, singular values, and leading components to one 8-bit step.
 
     The tail's nearly equal singular values may turn their components within
     their span, so only the well-separated leading ones are compared entry by entry.
@@ -80,11 +80,8 @@ def test_build_is_deterministic_and_matches_committed(tmp_path, scene):
                        check=True, cwd=REPO, capture_output=True)
         outs.append(out)
     committed = REPO / "templates"
-    name = "human_template.shape_space.npz"
-    if REFERENCE_NUMPY:
-        assert (outs[0] / name).read_bytes() == (committed / name).read_bytes(), f"{name} must be the committed one"
-    else:
-        _assert_same_leading_space(outs[0] / name, committed / name)
+    # an SVD of 340 targets: BLAS' threading may round its last bits differently, so compared by value
+    _assert_same_leading_space(outs[0] / "human_template.shape_space.npz", committed / "human_template.shape_space.npz")
     for name in ("human_template.npz", "human_template.anchors.npz"):
         data = [(o / name).read_bytes() for o in (*outs, committed)]
         assert data[0] == data[1], f"{name} must be byte-identical across builds"
