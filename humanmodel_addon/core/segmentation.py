@@ -37,6 +37,11 @@ from .errors import HumanModelError
 
 REFERENCE_DEPTH_M = 2.5
 REFERENCE_FOCAL_PX = 525.0
+#: How far along the contour into the head's stretch a neck path may reach for the side of the neck
+#: (:func:`neck_sides`), and how near the neck→head joints' line that side is, pixels at the reference
+#: (47 cm and 9.5 cm on the body).
+NECK_SEARCH_PX = 100.0
+NECK_HALF_WIDTH_PX = 20.0
 
 #: The five skeleton paths of §5.3.1.2, in contour order.
 SKELETON_PATHS = ("neck_to_left_wrist", "left_wrist_to_left_ankle", "left_ankle_to_right_ankle",
@@ -295,6 +300,52 @@ def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scal
     return paths
 
 
+def neck_sides(points: np.ndarray, five: list, joints_xy: Mapping[str, np.ndarray], *, limit: int,
+               half_width: float) -> list:
+    """The five paths with the two neck paths reaching back over the shoulders to the sides of the neck.
+
+    The head's stretch of §5.3.1.2 is the points near the neck joint on the
+    head's side of it; when the sensor's neck joint sits below the line of the
+    shoulders the stretch runs out along them (4-9 cm on 3 of 10 tuning
+    participants), and the neck's anchors, pinned to the path's first point,
+    pull the neck onto the shoulder (the flap from neck to shoulder). Each
+    neck path is extended into the stretch, at most ``limit`` points, up to
+    the first point within ``half_width`` of the neck→head joints' line where
+    the outline runs more up than across (the side of the neck; on a shoulder
+    it runs across). No such point within reach leaves the path as it was.
+    """
+    m = len(points)
+    first, last = five[0], five[-1]
+    neck = np.asarray(joints_xy["ShoulderCenter"], np.float64)
+    axis = np.asarray(joints_xy["Head"], np.float64) - neck
+    norm = float(np.linalg.norm(axis))
+    if limit <= 0 or norm < 1e-9:
+        return five
+    across = np.array([-axis[1], axis[0]]) / norm
+
+    def neck_side(i: int) -> bool:
+        d = points[(i + 2) % m] - points[(i - 2) % m]
+        return abs(d[1]) > abs(d[0]) and abs((points[i] - neck) @ across) < half_width
+
+    def reach(start: int, step: int) -> list:
+        out, i = [], start
+        if neck_side(start):
+            return out
+        for _ in range(limit):
+            i = (i + step) % m
+            if i in (int(last[-1]), int(first[0])):
+                return []
+            if neck_side(i):
+                return out
+            out.append(i)
+        return []
+
+    out = list(five)
+    out[0] = np.concatenate([np.asarray(reach(int(first[0]), -1)[::-1], np.int64), first])
+    out[-1] = np.concatenate([last, np.asarray(reach(int(last[-1]), +1), np.int64)])
+    return out
+
+
 def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *, scale: float = 1.0,
                     params: SegmentationParams = SegmentationParams()) -> Segmentation:
     """Segment an ordered closed contour into the eight paths of §5.3.1.
@@ -323,6 +374,8 @@ def segment_contour(contour: np.ndarray, joints_xy: Mapping[str, np.ndarray], *,
     normals = contour_normals(points, step=1)
     warnings: list[str] = []
     five = skeleton_paths(points, joints_xy, scale, params=params, warnings=warnings)
+    five = neck_sides(points, five, joints_xy, limit=round(NECK_SEARCH_PX * scale / interval),
+                      half_width=NECK_HALF_WIDTH_PX * scale)
 
     # the corner finder's straws on the contour smoothed at its own jitter (a clean outline: all but unchanged)
     jitter = contour_jitter(points, interval) if params.corner_smoothing > 0 else 0.0
