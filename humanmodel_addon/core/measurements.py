@@ -16,9 +16,9 @@ the slope ``b`` is the color camera's focal-length error. The reshaping fits
 the model to the color image, so across the view (the camera's x and y) the
 model is ``1 - b`` times the person, while along it (depth, from the depth
 camera) it is true. :func:`camera_stretch` is the template-space map that
-undoes it; :func:`model_at_size` applies it before the scale (on the
-simulator's tuning participants the height's mean error went from -23 mm,
-every length about 1.4 % short, to a few mm either way).
+undoes it; :func:`model_at_size` applies it before the scale. The slope is a
+noisy, upward-biased estimate of the focal error (``PipelineParams.focal_correction``
+says by how much), so the pipeline applies it only when asked.
 
 Measurements
 ------------

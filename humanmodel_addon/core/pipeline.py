@@ -71,6 +71,16 @@ class PipelineParams:
     template's initial pose (:func:`check_pose`, the same test as live
     capture) before any stage runs; ``pose_gate=False`` skips it (a contour
     an artist corrected, research runs).
+
+    ``focal_correction``: the real size also undoes the color camera's
+    focal-length error as the slope of the silhouette stage's depth→color
+    shift estimates it (``measurements.camera_stretch``). Off by default: the
+    slope is a noisy, upward-biased estimate of that error (simulator:
+    0.014-0.024 against a true 0.020 on the tuning participants, where the
+    height error went from -23 mm to +4 mm signed; but 0.037-0.043 against a
+    true 0.024-0.029 on evaluation-generator participants, and +34 mm signed
+    on the evaluation bench), so it is kept for study until a better estimate
+    of that error exists.
     """
 
     silhouette: SilhouetteParams = SilhouetteParams()
@@ -81,6 +91,7 @@ class PipelineParams:
     pose_gate: bool = True
     budget: WorkBudget = WorkBudget()
     plausibility: PlausibilityParams = PlausibilityParams()
+    focal_correction: bool = False
 
 
 @dataclasses.dataclass(frozen=True)
@@ -128,7 +139,8 @@ class PipelineResult:
     stretch : (3, 3) float64 or None
         What the real size applies with ``scale``: the color camera's focal
         error, measured by the silhouette stage, undone across the view
-        (``measurements.camera_stretch``; identity without a measured shift).
+        (``measurements.camera_stretch``; identity without a measured shift
+        or without ``PipelineParams.focal_correction``).
     """
 
     vertices: np.ndarray
@@ -382,7 +394,7 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
 
     t0 = time.perf_counter()
     heads, tails = evaluate_bone_rules(template, result.vertices)
-    stretch = camera_stretch(result.placement.rotation, shift_line)
+    stretch = camera_stretch(result.placement.rotation, shift_line if params.focal_correction else None)
     measured = None
     if prepared.measures is not None:
         sized = model_at_size(template, result.vertices, result.placement.scale,
