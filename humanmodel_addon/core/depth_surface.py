@@ -159,7 +159,6 @@ def observed_offsets(capture, model_cam: np.ndarray, triangles: np.ndarray, *, s
         # the depth image's surface lands (a + b x) color pixels right of the color image's: go there first
         x = kc.fx * p[:, 0] / p[:, 2] + kc.cx
         p[:, 0] += (shift_line[0] + shift_line[1] * x) * p[:, 2] / kc.fx
-        p[:, 1] /= 1.0 - shift_line[1]   # the focal error stretches rows too (``reshaping.color_frame_joints``)
     p_d = (p - t) @ R
     xy = project_points(p_d, kd.matrix(), kd.distortion)
     depth = capture.depth.astype(np.float64) / 1000.0

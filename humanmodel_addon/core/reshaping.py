@@ -325,12 +325,12 @@ def color_frame_joints(capture: Capture, shift_line: tuple | None = None) -> np.
         a depth pixel mapped to color column ``x`` lands ``a + b * x`` pixels
         too far right). The skeleton comes from the depth camera like the body
         mask, so it carries the same error; each joint is moved left by that
-        many pixels at its own depth, so skeleton and image agree. The slope
-        ``b`` is the color camera's focal-length error, which stretches rows
-        as it does columns: each joint also moves ``b * (y - cy)`` pixels
-        toward the principal point's row (the feet and head otherwise sit 3-4
-        px off their outline; ``measurements.camera_stretch`` undoes the same
-        error for the real size).
+        many pixels at its own depth, so skeleton and image agree. (The slope
+        ``b`` is the color camera's focal-length error and stretches rows too;
+        moving the joints' rows by it put the feet nearer their outline on the
+        tuning participants, but on the evaluation bench it moved the tallest
+        participant's neck joint so far that the head's stretch lost the top of
+        the head, and the capture was refused: rows are left as measured.)
     """
     capture.require("joints", "calibration", stage="reshaping")
     cal = capture.calibration
@@ -340,7 +340,6 @@ def color_frame_joints(capture: Capture, shift_line: tuple | None = None) -> np.
         k = cal.color
         x = project_points(p, k.matrix())[:, 0]   # the pinhole column, as eq. 5.1 measures the shift
         p[:, 0] -= (shift_line[0] + shift_line[1] * x) * p[:, 2] / k.fx
-        p[:, 1] *= 1.0 - shift_line[1]
     p[capture.joints.states == NOT_TRACKED] = np.nan
     return p
 

@@ -90,16 +90,3 @@ def test_a_capture_without_skeleton_gets_an_estimated_one(prepared):
     assert any("estimated" in w for w in result.warnings)
     assert result.vertices.shape == prepared.template.vertices.shape
 
-
-def test_the_skeleton_meets_the_image_through_the_measured_focal_error(template_capture):
-    """The shift line's slope b is the color focal length's error: joints move by it in rows as in columns."""
-    capture, _ = template_capture
-    k = capture.calibration.color
-    a, b = -2.0, 0.02
-    plain = reshaping.color_frame_joints(capture)
-    shifted = reshaping.color_frame_joints(capture, (a, b))
-    xy0 = plain[:, :2] / plain[:, 2:] * [k.fx, k.fy] + [k.cx, k.cy]
-    xy1 = shifted[:, :2] / shifted[:, 2:] * [k.fx, k.fy] + [k.cx, k.cy]
-    np.testing.assert_allclose(xy1[:, 0], xy0[:, 0] - (a + b * xy0[:, 0]), atol=1e-9)
-    np.testing.assert_allclose(xy1[:, 1] - k.cy, (1 - b) * (xy0[:, 1] - k.cy), atol=1e-9)
-    np.testing.assert_allclose(shifted[:, 2], plain[:, 2])
