@@ -25,7 +25,7 @@ from typing import Callable, Generator, Optional
 import numpy as np
 
 from .anchors import Anchors, anchors_for
-from .capture import Capture, rescale_pixels, validate_capture
+from .capture import Capture, rescale_pixels
 from .errors import HumanModelError
 from .measurements import camera_stretch, derive_measures, measure_body, model_at_size
 from .plausibility import PlausibilityParams, check_capture
@@ -307,8 +307,6 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     warnings.extend(notes)
     if contour is not None and notes:
         contour = rescale_pixels(np.asarray(contour, np.float64), given_size, capture.color.shape[1::-1])
-    if contour is None and capture.body_index is not None and capture.body_index.any():
-        validate_capture(capture, require=())  # what loading checks (a person cut by the border), for one made in memory
     capture, notes = check_capture(capture, params.plausibility)
     warnings.extend(notes)
     yield step("capture", t0)

@@ -92,12 +92,12 @@ def test_segmentation_refusals_speak_of_the_outline_not_of_paths(prepared, templ
 
 
 def test_a_person_cut_by_the_depth_image_border_is_refused_as_such(prepared, template_capture):
-    # made in memory (not loaded, so not validated on loading): the run checks what loading checks
+    # made in memory (not loaded, so not validated on loading): the pose stage's first check refuses it
     capture, _ = template_capture
     body = np.zeros_like(capture.body_index)
     h, w = body.shape
     body[h // 8:, w // 3:-w // 3] = True          # down to the image's bottom edge
     arms_down = _posed(capture, prepared, {"upperarm_l": -40.0, "upperarm_r": -40.0})
-    with pytest.raises(HumanModelError, match="cut by the image border .*bottom edge.*fully inside") as err:
+    with pytest.raises(HumanModelError, match="touches the bottom border of the depth image.*whole person in view") as err:
         pipeline.run(dataclasses.replace(arms_down, body_index=body), prepared, texture=False)
     assert refusal_clarity(err.value) == (True, ""), str(err.value)
