@@ -175,6 +175,12 @@ def _intrinsics_to_json(k: Intrinsics) -> dict:
             "distortion": list(k.distortion)}
 
 
+def calibration_to_json(cal: Calibration) -> dict:
+    """A calibration as ``capture.json`` stores it (also the simulator's ``participant.json``)."""
+    return {"color": _intrinsics_to_json(cal.color), "depth": _intrinsics_to_json(cal.depth),
+            "rotation": cal.rotation.tolist(), "translation": cal.translation.tolist()}
+
+
 def _capture_to_json(capture: Capture) -> dict:
     joints = None
     if capture.joints is not None:
@@ -195,9 +201,7 @@ def _capture_to_json(capture: Capture) -> dict:
         "has_body_index": capture.body_index is not None,
         "has_depth_to_color": capture.depth_to_color is not None,
         "joints": joints,
-        "calibration": None if cal is None else {
-            "color": _intrinsics_to_json(cal.color), "depth": _intrinsics_to_json(cal.depth),
-            "rotation": cal.rotation.tolist(), "translation": cal.translation.tolist()},
+        "calibration": None if cal is None else calibration_to_json(cal),
         "face": None if face is None else {
             "position": face.position.tolist(), "scale": face.scale, "rotation": face.rotation.tolist()},
     }
@@ -240,6 +244,13 @@ def _read_json(path: pathlib.Path) -> dict:
 def _intrinsics_from_json(d: dict) -> Intrinsics:
     return Intrinsics(fx=d["fx"], fy=d["fy"], cx=d["cx"], cy=d["cy"], width=d["width"], height=d["height"],
                       distortion=tuple(d["distortion"]))
+
+
+def calibration_from_json(d: dict) -> Calibration:
+    """The calibration :func:`calibration_to_json` wrote (the schema is checked by the caller)."""
+    return Calibration(color=_intrinsics_from_json(d["color"]), depth=_intrinsics_from_json(d["depth"]),
+                       rotation=np.array(d["rotation"], dtype=np.float64),
+                       translation=np.array(d["translation"], dtype=np.float64))
 
 
 def _joints_from_json(d: Optional[dict]) -> Optional[Joints]:
@@ -471,10 +482,7 @@ def _load_capture(folder: pathlib.Path) -> Capture:
         face = doc["face"]
         capture = Capture(
             color=color, depth=depth, body_index=body_index, joints=_joints_from_json(doc["joints"]),
-            calibration=None if cal is None else Calibration(
-                color=_intrinsics_from_json(cal["color"]), depth=_intrinsics_from_json(cal["depth"]),
-                rotation=np.array(cal["rotation"], dtype=np.float64),
-                translation=np.array(cal["translation"], dtype=np.float64)),
+            calibration=None if cal is None else calibration_from_json(cal),
             depth_to_color=depth_to_color,
             face=None if face is None else Face(position=np.array(face["position"], dtype=np.float64),
                                                 scale=face["scale"],

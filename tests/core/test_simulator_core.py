@@ -4,9 +4,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from humanmodel_addon.core.camera import project_points
 from humanmodel_addon.core.capture import load_capture, validate_capture
 from humanmodel_addon.core.errors import HumanModelError
-from humanmodel_addon.core.simulation.kinect import (CameraPlacement, Misregistration, burrus_calibration, project,
+from humanmodel_addon.core.simulation.kinect import (CameraPlacement, Misregistration, burrus_calibration,
                                                      template_to_camera, true_calibration)
 from humanmodel_addon.core.simulation.shape import MacroSliders, macro_target_weights, parse_target
 from humanmodel_addon.core.simulation.truth import iso_contour
@@ -39,7 +40,7 @@ def test_simulator_template_to_camera_axes():
     assert p[2, 1] < 0
     assert p[3, 2] == pytest.approx(3.0)
     k = burrus_calibration().depth
-    xy = project(p, k)
+    xy = project_points(p, k.matrix())
     assert xy[1, 0] > k.cx and xy[2, 1] < k.cy
     # Looking down tilts the view: a point at the camera's height appears above the image centre.
     down = template_to_camera(np.array([[0, 0, 1.0]]), CameraPlacement(position=(0, -2.5, 1.0), pitch_deg=5))

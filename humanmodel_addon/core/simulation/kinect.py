@@ -25,7 +25,9 @@ import numpy as np
 
 from ..calibrations import KINECT_V1_BURRUS
 from ..camera import back_project, project_points
-from ..capture import Calibration, Intrinsics
+from ..capture import Calibration, Capture, Intrinsics
+from ..capture_folder import calibration_from_json
+from .truth import Truth
 
 #: Image size of both Kinect v1 streams used here.
 KINECT_SIZE = (640, 480)
@@ -136,11 +138,6 @@ def template_to_camera(points: np.ndarray, placement: CameraPlacement) -> np.nda
     return (np.asarray(points, np.float64) - np.asarray(placement.position, np.float64)) @ r.T
 
 
-def project(points_cam: np.ndarray, k: Intrinsics) -> np.ndarray:
-    """Ideal pinhole projection (``camera.project_points``): (N, 3) camera-frame metres -> (N, 2) (x, y) pixels."""
-    return project_points(points_cam, k.matrix())
-
-
 def depth_to_color_pixels(depth_mm: np.ndarray, cal: Calibration) -> np.ndarray:
     """Map every depth pixel to the color image with a calibration (the SDK's mapping function).
 
@@ -161,6 +158,151 @@ def depth_to_color_pixels(depth_mm: np.ndarray, cal: Calibration) -> np.ndarray:
     p = back_project(np.stack([xs.ravel(), ys.ravel()], axis=1), z.ravel(), cal.depth.matrix())
     pc = p @ cal.rotation.T + cal.translation
     with np.errstate(divide="ignore", invalid="ignore"):
-        uv = project(pc, cal.color).reshape(h, w, 2)
+        uv = project_points(pc, cal.color.matrix()).reshape(h, w, 2)
     uv[depth_mm == 0] = np.nan
     return uv
+
+
+@dataclasses.dataclass(frozen=True)
+class CameraView:
+    """Where the sensor stands for one capture, and the body seen from it.
+
+    Attributes
+    ----------
+    placement : CameraPlacement
+    rotation : (3, 3) float64
+        Template axes to the depth camera's (``camera_rotation(placement)``).
+    reported : Calibration
+        What the capture reports (Burrus's, :func:`burrus_calibration`).
+    true : Calibration
+        What the images are rendered with (:func:`true_calibration`).
+    misregistration : Misregistration
+    points_depth, points_color : (V, 3) float64
+        The posed vertices in the depth and the TRUE color camera frames, metres.
+    """
+
+    placement: CameraPlacement
+    rotation: np.ndarray
+    reported: Calibration
+    true: Calibration
+    misregistration: Misregistration
+    points_depth: np.ndarray
+    points_color: np.ndarray
+
+
+def place_camera(posed: np.ndarray, part: dict, real: dict, misregistration: Misregistration, *,
+                 fit_in_frame: bool = True) -> CameraView:
+    """Aim the sensor at mid-body and back off until the whole person fits both images.
+
+    Parameters
+    ----------
+    posed : (V, 3) float64
+        The posed body in the room (template axes).
+    part : dict
+        The participant (``population.sample_participant``): ``stature_m`` and
+        ``camera``, where the distance used and the placement are recorded.
+    real : dict
+        The realism draws: a per-participant ``misregistration`` when jittered.
+    misregistration : Misregistration
+        Used when ``real`` has none.
+    fit_in_frame : bool
+        False keeps the sampled distance (a person cut by the image border).
+    """
+    cam = part["camera"]
+    reported = burrus_calibration()
+    mis = (Misregistration(real["misregistration"]["shift_px"], real["misregistration"]["scale"],
+                           tuple(real["misregistration"]["translation_error"]))
+           if "misregistration" in real else misregistration)
+    true_cal = true_calibration(reported, mis)
+    distance = cam["distance_m"]
+    for _ in range(30):
+        mid = 0.5 * part["stature_m"]
+        pitch = np.degrees(np.arctan2(cam["height_m"] - mid, distance)) + cam["pitch_jitter_deg"]
+        placement = CameraPlacement(position=(cam["lateral_m"], -distance, cam["height_m"]), pitch_deg=float(pitch),
+                                    yaw_deg=cam["yaw_deg"])
+        p_depth = template_to_camera(posed, placement)
+        p_color = p_depth @ true_cal.rotation.T + true_cal.translation
+        ok = True
+        for pts, k in ((p_depth, true_cal.depth), (p_color, true_cal.color)):
+            xy = project_points(pts, k.matrix())
+            if xy[:, 0].min() < 12 or xy[:, 1].min() < 12 or xy[:, 0].max() > k.width - 13 \
+                    or xy[:, 1].max() > k.height - 13:
+                ok = False
+        if ok or not fit_in_frame:
+            break
+        distance += 0.05
+    part["camera"]["distance_used_m"] = float(distance)
+    part["camera"]["placement"] = {"position": list(placement.position), "pitch_deg": placement.pitch_deg,
+                                   "yaw_deg": placement.yaw_deg, "roll_deg": placement.roll_deg}
+    r_cam = camera_rotation(placement)
+    return CameraView(placement=placement, rotation=r_cam, reported=reported, true=true_cal, misregistration=mis,
+                      points_depth=p_depth, points_color=p_color)
+
+
+def measure_misregistration(capture: Capture, truth: Truth) -> dict:
+    """How far the body mask, mapped to color with the reported calibration, lands from the true silhouette.
+
+    Every body-mask depth pixel is mapped to the color image with the
+    capture's (reported) calibration and the SDK-style mapping
+    (:func:`depth_to_color_pixels`). Per color row, the
+    leftmost and rightmost mapped columns are compared with the leftmost and
+    rightmost columns of the true silhouette (``alpha >= 0.5``).
+
+    Returns
+    -------
+    dict
+        ``left_px``, ``right_px``: median column offset (mapped - true) of the
+        left and right outer edges (positive = shifted right, as in Fig. 5.4);
+        ``rows``: rows compared.
+    """
+    uv = depth_to_color_pixels(np.where(capture.body_index, capture.depth, 0).astype(np.uint16),
+                               capture.calibration)
+    pts = uv[capture.body_index & (capture.depth > 0)]
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    H, W = truth.alpha.shape
+    rows = np.clip(np.round(pts[:, 1]).astype(int), 0, H - 1)
+    lo = np.full(H, np.inf)
+    hi = np.full(H, -np.inf)
+    np.minimum.at(lo, rows, pts[:, 0])
+    np.maximum.at(hi, rows, pts[:, 0])
+    fg = truth.alpha >= 0.5
+    has = fg.any(axis=1)
+    cols = np.arange(W)
+    t_lo = np.where(has, np.where(fg, cols, W).min(axis=1), np.nan)
+    t_hi = np.where(has, np.where(fg, cols, -1).max(axis=1), np.nan)
+    ok = has & np.isfinite(lo) & np.isfinite(hi)
+    return {"left_px": float(np.median(lo[ok] - t_lo[ok])), "right_px": float(np.median(hi[ok] - t_hi[ok])),
+            "rows": int(ok.sum())}
+
+
+def rendering_calibration(truth: Truth) -> Calibration:
+    """The calibration the simulator really rendered with (the capture reports a slightly wrong one)."""
+    return calibration_from_json(truth.participant["calibration_true"])
+
+
+def as_reported_camera(points_color: np.ndarray, truth: Truth, capture: Capture) -> np.ndarray:
+    """True color-camera points as the pipeline sees them: same pixel and depth under the reported camera.
+
+    The pipeline reads the image with the capture's (reported) color
+    intrinsics; the simulator rendered it with the true ones (the
+    misregistration of Fig. 5.4). A model that fits the image therefore sits,
+    in 3D, where the reported camera puts those pixels. Comparing a model
+    with the truth in 3D maps each true point to that place, so the error
+    measures shape and rig, not the deliberate calibration error.
+
+    Parameters
+    ----------
+    points_color : (N, 3) float64
+        Points in the TRUE color camera frame (e.g. ``truth.vertices_camera``).
+    """
+    p = np.asarray(points_color, np.float64)
+    uv = p @ rendering_calibration(truth).color.matrix().T
+    ray = (uv / uv[:, 2:3]) @ np.linalg.inv(capture.calibration.color.matrix()).T
+    return ray * p[:, 2:3]
+
+
+def true_joints_as_reported(truth: Truth, capture: Capture) -> np.ndarray:
+    """(20, 3) true joints in the reported color camera frame (see :func:`as_reported_camera`)."""
+    cal = rendering_calibration(truth)
+    color = np.asarray(truth.joints) @ cal.rotation.T + cal.translation
+    return as_reported_camera(color, truth, capture)

@@ -1,8 +1,8 @@
 """What makes a simulated capture look like a room seen by a real sensor (the evaluation population, issue 16).
 
-Everything here is switched on by :class:`..simulator.SimulatorParams` fields
+Everything here is switched on by :class:`.params.SimulatorParams` fields
 whose defaults keep the tuning population exactly as it was; the evaluation
-preset (:func:`..simulator.evaluation_params`) turns it all on. Draws come
+preset (:func:`.params.evaluation_params`) turns it all on. Draws come
 from their own generator (seeded by the participant's seed and
 :data:`STREAM`), so switching a feature on never changes the other draws.
 

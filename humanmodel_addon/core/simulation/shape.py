@@ -87,6 +87,11 @@ class MacroSliders:
         return {**{k: getattr(self, k) for k in ("gender", "age", "muscle", "weight", "height", "proportions")},
                 "races": dict(zip(RACES, self.races))}
 
+    @classmethod
+    def from_json(cls, d: dict) -> "MacroSliders":
+        """The sliders :meth:`to_json` wrote (``participant.json``'s ``sliders``)."""
+        return cls(**{k: v for k, v in d.items() if k != "races"}, races=tuple(d["races"][r] for r in RACES))
+
 
 def _split(value: float, low: str, mid: str, high: str) -> dict:
     """Linear split of a [0, 1] slider over three levels at 0, 0.5, 1."""

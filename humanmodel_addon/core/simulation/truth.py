@@ -1,4 +1,5 @@
-"""Ground-truth geometry from the true alpha: the sub-pixel 0.5 contour, armpits and crotch.
+"""Ground truth: the :class:`Truth` record, and its geometry from the true alpha (the sub-pixel 0.5 contour,
+armpits and crotch).
 
 The contour is the 0.5 iso-line of the alpha matte under bilinear
 interpolation between pixel centres (marching squares, saddles resolved by the
@@ -11,9 +12,24 @@ first; the first point is not repeated).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..errors import HumanModelError
+
+
+@dataclasses.dataclass(frozen=True)
+class Truth:
+    """Ground truth of one simulated capture (``core/simulator.py`` lists its units and frames)."""
+
+    alpha: np.ndarray
+    contour: np.ndarray
+    vertices_camera: np.ndarray
+    joints: np.ndarray
+    surface_color: np.ndarray
+    corners: dict
+    participant: dict
 
 
 def iso_contour(alpha: np.ndarray, *, level: float = 0.5) -> np.ndarray:
