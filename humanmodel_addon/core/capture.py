@@ -48,9 +48,9 @@ MAX_IMAGE_SIDE = 8192
 #: Smallest image side accepted (pixels): below this nothing downstream works.
 MIN_IMAGE_SIDE = 8
 
-#: Body-mask pixels allowed on the image border before the person counts as
-#: cut by it (a few stray pixels of noise are tolerated).
-BORDER_TOLERANCE = 5
+#: The person's pixels (body mask with depth) on one edge of the depth image from which the person counts as
+#: cut by that edge (fewer are sensor noise at the frame's edge).
+BORDER_CUT_PIXELS = 5
 
 #: What each optional piece of a capture is called in messages, and which stage needs it.
 REQUIREMENTS = {
@@ -575,6 +575,47 @@ def joints_from_azure(positions_mm, confidence) -> Joints:
 # validation
 
 
+def border_cut_message(capture: Capture) -> Optional[str]:
+    """Why the depth image's own border cuts the person, or None when it does not.
+
+    The one border rule, used on loading (:func:`validate_capture`) and in the
+    run (``rough_mask.check_person_in_color_view``): the person's pixels are
+    the body mask's pixels with depth; ``BORDER_CUT_PIXELS`` or more of them
+    on one edge of the depth image cut the person there. The depth camera
+    sees a narrower or offset view than the colour camera, so a person cut by
+    the depth image's edge can map wholly inside the colour image and would
+    otherwise be modelled without the part the sensor never saw.
+
+    Parameters
+    ----------
+    capture : Capture
+        Its ``body_index`` (None: nothing to check) and ``depth``, (h, w) on the depth image.
+
+    Returns
+    -------
+    str or None
+        "the person touches the left and bottom borders of the depth image: ..." naming the edges, what was
+        expected and what to do.
+    """
+    if capture.body_index is None:
+        return None
+    body = np.asarray(capture.body_index, dtype=bool) & (capture.depth > 0)
+    edges = {"left": body[:, 0], "right": body[:, -1], "top": body[0, :], "bottom": body[-1, :]}
+    cut = [name for name, line in edges.items() if int(np.count_nonzero(line)) >= BORDER_CUT_PIXELS]
+    if not cut:
+        return None
+    return (f"the person touches the {' and '.join(cut)} border{'s' if len(cut) > 1 else ''} of the depth image: "
+            "part of them is out of the sensor's view; expected the whole person in view with some space around "
+            "them (step toward the middle of the view, or further from the sensor) and capture again")
+
+
+def check_not_cut_by_border(capture: Capture) -> None:
+    """Refuse a person the depth image's own border cuts (:func:`border_cut_message`'s rule and message)."""
+    cut = border_cut_message(capture)
+    if cut is not None:
+        raise HumanModelError(cut)
+
+
 def validate_capture(capture: Capture, *, require: Sequence[str] = ("body_index", "joints")) -> list[str]:
     """Check that a capture can feed the pipeline.
 
@@ -622,12 +663,9 @@ def validate_capture(capture: Capture, *, require: Sequence[str] = ("body_index"
         if not mask.any():
             errors.append("body_index: the body mask is empty (no depth pixel belongs to the person)")
         else:
-            edges = {"top": mask[0, :], "bottom": mask[-1, :], "left": mask[1:-1, 0], "right": mask[1:-1, -1]}
-            counts = {k: int(v.sum()) for k, v in edges.items()}
-            if sum(counts.values()) > BORDER_TOLERANCE:
-                where = ", ".join(f"{n} on the {k} edge" for k, n in counts.items() if n)
-                errors.append(f"the body mask: the person is cut by the image border ({where} pixels); the person must "
-                              "stand fully inside the frame")
+            cut = border_cut_message(capture)
+            if cut is not None:
+                errors.append(cut)
             without_depth = int((mask & ~depth_valid).sum())
             if without_depth > 0.5 * mask.sum():
                 warnings.append(f"body_index: {without_depth} of {int(mask.sum())} person pixels have no depth")

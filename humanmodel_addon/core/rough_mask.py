@@ -33,7 +33,7 @@ import numpy as np
 from scipy import ndimage
 
 from .camera import back_project, project_points
-from .capture import Capture
+from .capture import Capture, check_not_cut_by_border
 from .errors import HumanModelError
 
 
@@ -366,10 +366,6 @@ def shift_columns(image: np.ndarray, a: float, b: float, fill) -> np.ndarray:
 #: person's place, is blamed (a person at the colour image's edge loses a hand or a foot: a few percent).
 MISALIGNED_SHARE = 0.25
 
-#: Body-mask pixels on one edge of the depth image from which the person counts as cut by it (a few are
-#: sensor noise at the frame's edge).
-BORDER_CUT_PIXELS = 5
-
 
 def _out_of_view_error(outside: int, color_shape: tuple, total: int) -> HumanModelError:
     H, W = color_shape
@@ -387,34 +383,6 @@ def _out_of_view_error(outside: int, color_shape: tuple, total: int) -> HumanMod
                            "them (if they were, the capture's calibration does not fit its cameras)")
 
 
-def check_not_cut_by_border(body: np.ndarray, *, min_pixels: int = BORDER_CUT_PIXELS) -> None:
-    """Refuse a person the depth image's own border cuts.
-
-    The depth camera sees a narrower or offset view than the colour camera:
-    a person cut by the depth image's edge can map wholly inside the colour
-    image and would otherwise be modelled without the part the sensor never saw.
-
-    Parameters
-    ----------
-    body : (h, w) bool
-        The body mask on the depth image (pixels with depth).
-    min_pixels : int
-        Pixels on one edge from which it counts as a cut.
-
-    Raises
-    ------
-    HumanModelError
-        Naming the edges that cut the person.
-    """
-    edges = {"left": body[:, 0], "right": body[:, -1], "top": body[0, :], "bottom": body[-1, :]}
-    cut = [name for name, line in edges.items() if int(np.count_nonzero(line)) >= min_pixels]
-    if cut:
-        raise HumanModelError(
-            f"the person touches the {' and '.join(cut)} border{'s' if len(cut) > 1 else ''} of the depth image: "
-            "part of them is out of the sensor's view; expected the whole person in view with some space around "
-            "them (step toward the middle of the view, or further from the sensor) and capture again")
-
-
 def check_person_in_color_view(capture: Capture) -> None:
     """Refuse a person the depth image's border cuts, or whose body-mask pixels map outside the color image.
 
@@ -427,14 +395,14 @@ def check_person_in_color_view(capture: Capture) -> None:
     ------
     HumanModelError
         "the person touches the ... border of the depth image ..." (see
-        :func:`check_not_cut_by_border`), or "the person reaches beyond the
+        ``capture.check_not_cut_by_border``), or "the person reaches beyond the
         color image's border: ..." (blaming the calibration when most of the
         person maps off the image).
     """
     body = np.asarray(capture.body_index, dtype=bool) & (capture.depth > 0)
     if not body.any():
         return  # an empty mask is the silhouette stage's error, with its own message
-    check_not_cut_by_border(body)
+    check_not_cut_by_border(capture)
     xy, _ = map_depth_to_color(capture, fallback_depth=float(np.median(capture.depth[body])) / 1000.0)
     H, W = capture.color.shape[:2]
     px, py = xy[..., 0][body], xy[..., 1][body]
@@ -489,7 +457,7 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
         raise HumanModelError(f"body_index shape {body.shape} differs from the depth image's {capture.depth.shape}")
     if not (body & (capture.depth > 0)).any():
         raise HumanModelError("no person in the body mask: no body-index pixel has depth")
-    check_not_cut_by_border(body & (capture.depth > 0))
+    check_not_cut_by_border(capture)
     H, W = capture.color.shape[:2]
     h, w = body.shape
     if fill_radius is None:

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from humanmodel_addon.core.capture import (BODY_INDEX_FILE, BORDER_TOLERANCE, COLOR_FILE, DEPTH_FILE,
+from humanmodel_addon.core.capture import (BODY_INDEX_FILE, BORDER_CUT_PIXELS, COLOR_FILE, DEPTH_FILE,
                                            DEPTH_TO_COLOR_FILE, JSON_FILE, MAX_IMAGE_SIDE, NOT_TRACKED, TRACKED,
-                                           Calibration, Capture, Face, Intrinsics, Joints, load_capture,
-                                           save_capture, validate_capture)
+                                           Calibration, Capture, Face, Intrinsics, Joints, check_not_cut_by_border,
+                                           load_capture, save_capture, validate_capture)
 from humanmodel_addon.core.errors import HumanModelError
 
 
@@ -95,18 +95,31 @@ def test_capture_person_cut_by_border_is_an_error(edge, where):
     base = good_capture(np.random.default_rng(3))
     mask = np.zeros_like(base.body_index)
     mask[edge] = True
-    with pytest.raises(HumanModelError, match=f"cut by the image border.*{where} edge.*fully inside the frame"):
+    with pytest.raises(HumanModelError, match=f"the person touches the {where} border of the depth image: part of "
+                                              "them is out of the sensor's view; expected the whole person in view"):
         validate_capture(_with_mask(base, mask))
 
 
 def test_capture_a_few_border_pixels_are_tolerated():
+    # the one border rule (capture.border_cut_message, also the run's first check): BORDER_CUT_PIXELS person
+    # pixels with depth on one edge cut the person; fewer on each edge are noise
     base = good_capture(np.random.default_rng(4))
     mask = base.body_index.copy()
-    mask[0, 1:1 + BORDER_TOLERANCE] = True
+    mask[0, 1:BORDER_CUT_PIXELS] = True
+    mask[-1, 3:2 + BORDER_CUT_PIXELS] = True
+    mask[10:9 + BORDER_CUT_PIXELS, 0] = True
     validate_capture(_with_mask(base, mask))
-    mask[-1, 3] = True
-    with pytest.raises(HumanModelError, match="cut by the image border"):
+    depthless = base.depth.copy()
+    depthless[0, :] = 0
+    mask[0, :] = True  # the whole top row, but without depth: not the person the sensor saw
+    validate_capture(dataclasses.replace(_with_mask(base, mask), depth=depthless))
+    mask[0, :] = False
+    mask[0, 20:20 + BORDER_CUT_PIXELS] = True
+    with pytest.raises(HumanModelError, match="the person touches the top border of the depth image") as err:
         validate_capture(_with_mask(base, mask))
+    assert "bottom" not in str(err.value) and "left" not in str(err.value)
+    with pytest.raises(HumanModelError, match="the person touches the top border of the depth image"):
+        check_not_cut_by_border(_with_mask(base, mask))  # the run's check: the same rule and message
 
 
 def test_capture_nan_joint_is_an_error():
