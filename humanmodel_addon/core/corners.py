@@ -57,6 +57,7 @@ __all__ = [
     "Resampled",
     "resample",
     "smooth_along_path",
+    "smooth_over_samples",
     "estimate_jitter",
     "compute_straws",
     "collinear_ratio",
@@ -269,6 +270,20 @@ class IStrawParams:
     noise_spacing : float
         Alternative measured in the ablation, off by default: a noise-aware
         interspacing S = max(diagonal / points_per_diagonal, jitter / this).
+    sample_sigma : float
+        Noise handling (ours): before everything else, the raw stroke is
+        smoothed over its *sample index* (:func:`smooth_over_samples`) with
+        this σ in samples. A hand's tremor and a digitiser's jitter are
+        correlated in time, that is over samples, not over path length: where
+        the pen slows down (near the ends and at corners) the same tremor
+        packs into a short stretch of path and draws tight wiggles that
+        path-length smoothing at one σ cannot remove without rounding the
+        fast stretches. Over samples, the smoothing reaches little path where
+        the pen is slow (at a corner) and more where it is fast (along a
+        straight edge). 0 off; 2 was chosen on the tuning sets (σ 1.5–5
+        with the rule refitted for each; 2 is also best on a validation
+        set drawn with tremor hands outside the evaluation hand's band,
+        2.5–5.5 Hz and 13–22 Hz, on tuning seeds).
     """
 
     points_per_diagonal: float = 40.0
@@ -297,11 +312,12 @@ class IStrawParams:
     smooth_jitter: float = 8.0
     smooth_spacing: float = 0.0
     noise_spacing: float = 0.0
+    sample_sigma: float = 2.0
 
 
 #: IStraw exactly as published (§4.3, §4.3.9): none of the noise handling of issue 23.
 PUBLISHED_ISTRAW = IStrawParams(best_first=False, noise_allowance=0.0, smooth_jitter=0.0, curve=CurveParams(),
-                                curve_test="alpha-beta")
+                                curve_test="alpha-beta", sample_sigma=0.0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -494,6 +510,44 @@ def smooth_along_path(points, sigma: float) -> np.ndarray:
         w = ext_share[a:b] * np.exp(-0.5 * ((ext_arc[a:b] - arc[i]) / sigma) ** 2)
         out[i] = w @ ext[a:b] / w.sum()
     return out
+
+
+def smooth_over_samples(points, sigma: float) -> np.ndarray:
+    """Gaussian smoothing of a stroke over its sample index, keeping its samples.
+
+    Each point becomes the Gaussian-weighted mean of its neighbours in drawing
+    order (σ in samples), whatever their spacing; beyond each end the stroke
+    is continued by its point reflection through the end point, so the ends
+    stay where they are and a straight run stays straight up to its end.
+
+    Parameters
+    ----------
+    points : (M, 2) array_like of float
+        Raw stroke, (x, y), M ≥ 2, in drawing order.
+    sigma : float
+        Standard deviation in samples; ≤ 0 returns the points unchanged.
+
+    Returns
+    -------
+    (M, 2) float64
+        Smoothed points, one per input point.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    m = pts.shape[0]
+    if not sigma > 0 or m < 3:
+        return pts.copy()
+    half = int(math.ceil(4.0 * sigma))
+    k = np.arange(-half, half + 1, dtype=np.float64)
+    w = np.exp(-0.5 * (k / sigma) ** 2)
+    w /= w.sum()
+    idx = np.arange(-half, m + half)
+    inside = np.clip(idx, 0, m - 1)
+    # Reflection through the end points: p_-k = 2 p_0 - p_k (repeated beyond a short stroke's far end).
+    ext = pts[inside].copy()
+    lo, hi = idx < 0, idx > m - 1
+    ext[lo] = 2 * pts[0] - pts[np.minimum(-idx[lo], m - 1)]
+    ext[hi] = 2 * pts[-1] - pts[np.maximum(2 * (m - 1) - idx[hi], 0)]
+    return np.column_stack([np.convolve(ext[:, j], w, mode="valid") for j in range(2)])
 
 
 #: Quantile of the squared residuals used by :func:`estimate_jitter`: the lower quartile, so a
@@ -971,13 +1025,13 @@ class CornerRule:
 #: The rule IStraw's curve test uses by default: fitted by ``scripts/fit_corner_rule.py`` on the tuning strokes
 #: (tuning hand and seeds of ``scripts/hand_strokes.py``) and only measured on the evaluation ones.
 TURN_RULE = CornerRule(
-    bias=0.734139,
-    weights=(1.71198, -0.777001, 1.23342, 3.73523, 1.63445, -0.122422, 0.696149, 2.82761, -0.340543, -0.185573,
-             -3.78995, 6.26327),
-    mean=(45.6796, 52.1024, 54.1636, 65.9977, 71.3692, 12.3709, 16.6751, 13.2522, 0.521159, 0.50305, 0.807693,
-          0.746051),
-    scale=(43.8743, 47.2825, 48.5078, 39.6977, 37.0144, 7.09538, 12.654, 7.4898, 0.499552, 0.499991, 0.231418,
-           0.185331))
+    bias=1.44856,
+    weights=(4.49607, -1.83431, -0.177774, 6.21433, -0.62779, -0.518383, 0.998506, 2.57203, -0.19708, -0.40972,
+             -2.74725, 5.14424),
+    mean=(39.0036, 47.4818, 50.7957, 64.2752, 69.7028, 7.80577, 13.8748, 13.0034, 0.545591, 0.530612, 0.81727,
+          0.757258),
+    scale=(45.2095, 48.7286, 49.5455, 40.1317, 37.7834, 7.03027, 12.9353, 7.57903, 0.497917, 0.499062, 0.227841,
+           0.187325))
 
 
 def _candidate_features(s: _Stroke, corners: list[int], cp: CurveParams) -> np.ndarray:
@@ -1219,6 +1273,8 @@ def istraw(points, timestamps=None, *, params: IStrawParams = IStrawParams()) ->
 def _denoise(points, params: IStrawParams) -> tuple[np.ndarray, float]:
     """The raw stroke smoothed for its jitter (same samples) and the interspacing S to resample it at."""
     raw = _validate_points(points)
+    if params.sample_sigma > 0:
+        raw = smooth_over_samples(raw, params.sample_sigma)
     spacing = _interspacing(raw, params.points_per_diagonal)
     jitter = estimate_jitter(raw, spacing) if (params.smooth_jitter > 0 or params.noise_spacing > 0) else 0.0
     if params.noise_spacing > 0:

@@ -62,17 +62,19 @@ GOAL_JITTERED_AON = 0.95
 #: cumulative row is the default ``IStrawParams()``; the alternatives below it were measured and left off.
 _P = C.PUBLISHED_ISTRAW
 _MEDIAN = 0.5  # the straightness deficit's median, before the lower quartile
+_ARC = dict(sample_sigma=0.0)  # the rows before the smoothing over samples (this session's default)
 ABLATION = [
     ("as published", _P),
     ("+ best-first triplet passes", dataclasses.replace(_P, best_first=True)),
     ("+ noise allowance 4 × straightness deficit (median)",
      dataclasses.replace(_P, best_first=True, noise_allowance=4.0, deficit_quantile=_MEDIAN)),
     ("+ smoothing σ = 8 × jitter",
-     C.IStrawParams(curve=C.CurveParams(), curve_test="alpha-beta", deficit_quantile=_MEDIAN)),
-    ("+ α/β test: β against its neighbours' (last session's default)",
-     C.IStrawParams(curve_test="alpha-beta", deficit_quantile=_MEDIAN)),
-    ("+ curve test: the turn rule (TURN_RULE)", C.IStrawParams(deficit_quantile=_MEDIAN)),
-    ("+ deficit: lower quartile, not median (default)", C.IStrawParams()),
+     C.IStrawParams(curve=C.CurveParams(), curve_test="alpha-beta", deficit_quantile=_MEDIAN, **_ARC)),
+    ("+ α/β test: β against its neighbours'",
+     C.IStrawParams(curve_test="alpha-beta", deficit_quantile=_MEDIAN, **_ARC)),
+    ("+ curve test: the turn rule (TURN_RULE)", C.IStrawParams(deficit_quantile=_MEDIAN, **_ARC)),
+    ("+ deficit: lower quartile, not median (last session's default)", C.IStrawParams(**_ARC)),
+    ("+ smoothing over samples σ = 2 (default)", C.IStrawParams()),
     ("alt: published + fixed smoothing σ = S", dataclasses.replace(_P, smooth_spacing=1.0)),
     ("alt: default + noise-aware spacing S ≥ jitter / 0.1", C.IStrawParams(noise_spacing=0.1)),
     ("alt: default with the α/β test", C.IStrawParams(curve_test="alpha-beta")),

@@ -154,6 +154,22 @@ def test_smoothing_along_the_path_keeps_samples_and_straight_lines():
     np.testing.assert_array_equal(C.smooth_along_path(pts, 0.0), pts)
 
 
+def test_smoothing_over_samples_keeps_ends_and_lines_and_removes_time_correlated_tremor():
+    # A straight line drawn at a varying speed (dense samples where the pen is slow) stays the same line.
+    t = np.linspace(0.0, 1.0, 400)
+    x = 300.0 * (t - 0.15 * np.sin(2 * np.pi * t) / (2 * np.pi))  # slow at both ends
+    line = np.column_stack([x, 0.5 * x])
+    out = C.smooth_over_samples(line, 2.0)
+    assert out.shape == line.shape
+    np.testing.assert_allclose(out[:, 1], 0.5 * out[:, 0], atol=1e-9)
+    np.testing.assert_allclose(out[[0, -1]], line[[0, -1]], atol=1e-9)
+    np.testing.assert_array_equal(C.smooth_over_samples(line, 0.0), line)
+    # Tremor of a period of 6 samples across the line is mostly removed, where the pen is slow or fast.
+    wobble = line + np.column_stack([np.zeros(400), 1.5 * np.sin(2 * np.pi * np.arange(400) / 6.0)])
+    resid = lambda p: np.std(p[20:-20, 1] - 0.5 * line[20:-20, 0])  # noqa: E731
+    assert resid(C.smooth_over_samples(wobble, 2.0)) < 0.2 * resid(wobble)
+
+
 def test_match_corners_along_a_given_arc():
     pts = np.column_stack([np.arange(10.0), np.zeros(10)])
     arc = np.arange(10.0) * 0.1  # the designed path is short: every point within 0.05 * 9 of its neighbours
