@@ -72,12 +72,20 @@ class ContourJointsParams:
         Weight of the sensor's hips and shoulders against the placed
         template's (which the similarity fitted to twelve joints at once, so
         one joint's noise moves it less).
+    cut_hand_ratio : float
+        A hand whose outline reaches less far beyond the wrist's cut than
+        this share of the placed template hand's reach beyond its wrist is
+        taken as cut short by the silhouette: it is moved only across its
+        direction, not toward its (missing) tip. On 7 participants of the
+        evaluation generator (tuning seed 61), the 4 hands cut by 57-115 mm had
+        ratios 0.22-0.84; the others 0.94-1.41.
     """
 
     band_m: float = 0.04
     max_shift_m: float = 0.15
     middle_sensor_weight: float = 1.0
     proximal_sensor_weight: float = 1.0
+    cut_hand_ratio: float = 0.85
 
 
 @dataclasses.dataclass(frozen=True)
@@ -142,6 +150,18 @@ def _tip_direction(part: str, outline: np.ndarray, segmentation) -> np.ndarray:
     return d / n
 
 
+def _hand_cut(outline: np.ndarray, part_xy: np.ndarray, direction: np.ndarray, segmentation, part: str,
+              wrist_xy: np.ndarray, ratio: float) -> bool:
+    """Whether a hand's outline is cut short: its reach beyond the wrist's cut is under ``ratio`` of the
+    placed hand's reach beyond its wrist joint (both along ``direction``, pixels)."""
+    k = PART_GAPS[part]
+    paths = segmentation.paths
+    cut = 0.5 * (segmentation.points[paths[k][-1]] + segmentation.points[paths[(k + 1) % len(paths)][0]])
+    reach_outline = float((outline @ direction).max() - cut @ direction)
+    reach_template = float((part_xy @ direction).max() - wrist_xy @ direction)
+    return reach_template > 0 and reach_outline < ratio * reach_template
+
+
 def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_cam: np.ndarray,
                        joints_cam: np.ndarray, segmentation, intrinsics, *,
                        params: ContourJointsParams = ContourJointsParams()) -> ContourJoints:
@@ -196,7 +216,14 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         c_tip, c_mid = _tip_frame(outline, d, band)
         t_tip, t_mid = _tip_frame(part_xy, d, band)
         e = np.array([-d[1], d[0]])
-        shift_px = (c_tip - t_tip) * d + (c_mid - t_mid) * e
+        along = c_tip - t_tip
+        if part.startswith("hand") and _hand_cut(outline, part_xy, d, segmentation, part,
+                                                  project_points(tj[ir][None], K, intrinsics.distortion)[0],
+                                                  params.cut_hand_ratio):
+            warnings.append(f"the {part.replace('_', ' ')} outline is cut short; the hand stays at its wrist "
+                            "along its length")
+            along = 0.0
+        shift_px = along * d + (c_mid - t_mid) * e
         if np.linalg.norm(shift_px) > params.max_shift_m * px_per_m:
             warnings.append(f"the {part.replace('_', ' ')} outline is {np.linalg.norm(shift_px) / px_per_m:.2f} m "
                             "from the placed template's; its joints stay the skeleton's")

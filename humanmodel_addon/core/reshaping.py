@@ -119,6 +119,11 @@ class ReshapeParams:
         tilt the head by up to 10 degrees (the sample's tilted head); the head
         keeps the body's orientation and its outline places it (head error
         28.8 -> 15.2 mm on the tuning participants).
+    hands_from_forearm : bool
+        Turn each hand about its wrist as the participant's forearm is turned
+        from the template's rest pose before its outline places it (beyond
+        §5.2.1, which only translates it with the wrist). Not with ``repose``,
+        whose posed template already turns them.
     limb_guide : bool
         Look for each anchor's contour point near where it would be if the
         template's limbs had the participant's joint positions (lengths and
@@ -182,6 +187,7 @@ class ReshapeParams:
     head_scale_from_face: bool = True
     head_from_outline: bool = True
     head_tilt_from_joints: bool = False
+    hands_from_forearm: bool = True
     match_anchor_spacing: bool = True
     limb_guide: bool = True
     contour_joints: bool = True
@@ -355,20 +361,46 @@ def place_template(template: Template, joints_cam: np.ndarray) -> Placement:
     return Placement(scale=float(s), rotation=r, translation=t)
 
 
-def repose_rotations(template: Template, joints_cam: np.ndarray, placement: Placement) -> dict:
-    """Per limb bone, the rotation (template axes, about its head) giving the participant's limb directions."""
+def limb_world_rotations(template: Template, joints_cam: np.ndarray, placement: Placement) -> dict:
+    """Per limb bone, its rotation (template axes) from the rest pose to the participant's limb direction.
+
+    The chain of ``REPOSE_BONES``, parents first: each bone's rest direction,
+    turned by its parent's rotation, is turned by the shortest arc onto the
+    participant's joint-to-joint direction (so a forearm inherits its upper
+    arm's turn about the limb). Bones with an untracked joint keep their
+    parent's rotation (identity for the upper limbs).
+
+    Returns
+    -------
+    dict of str to (3, 3) float64
+        World rotations of the limb bones, template space; ``world @ (x - head)``
+        turns a rest point about the bone's head.
+    """
     rest = template.joint_positions()
     target = placement.inverse(joints_cam)  # participant joints in template space
-    rotations, world = {}, {}
+    world = {}
     for bone, a, b in REPOSE_BONES:
         ia, ib = JOINT_NAMES.index(a), JOINT_NAMES.index(b)
-        if not (np.all(np.isfinite(target[ia])) and np.all(np.isfinite(target[ib]))):
-            continue
         parent = template.bone_names[template.bone_parents[template.bone_index(bone)]]
         parent_rot = world.get(parent, np.eye(3))
-        local = shortest_arc_rotation(parent_rot @ (rest[ib] - rest[ia]), target[ib] - target[ia])
-        rotations[bone] = parent_rot.T @ local @ parent_rot
-        world[bone] = local @ parent_rot
+        if not (np.all(np.isfinite(target[ia])) and np.all(np.isfinite(target[ib]))):
+            world[bone] = parent_rot
+            continue
+        world[bone] = shortest_arc_rotation(parent_rot @ (rest[ib] - rest[ia]), target[ib] - target[ia]) @ parent_rot
+    return world
+
+
+def repose_rotations(template: Template, joints_cam: np.ndarray, placement: Placement) -> dict:
+    """Per limb bone with both joints tracked, its rotation (template axes, about its head, relative to its
+    parent) giving the participant's limb directions (:func:`limb_world_rotations`)."""
+    world = limb_world_rotations(template, joints_cam, placement)
+    target = placement.inverse(joints_cam)
+    rotations = {}
+    for bone, a, b in REPOSE_BONES:
+        if not np.all(np.isfinite(target[[JOINT_NAMES.index(a), JOINT_NAMES.index(b)]])):
+            continue
+        parent = template.bone_names[template.bone_parents[template.bone_index(bone)]]
+        rotations[bone] = world.get(parent, np.eye(3)).T @ world[bone]
     return rotations
 
 
@@ -470,6 +502,46 @@ def _head_similarity(template: Template, joints_cam: np.ndarray, placement: Plac
     return scale, rot, neck_p - scale * rot @ neck_t
 
 
+#: Hand part -> (its forearm bone, wrist joint, hand joint).
+HAND_FOREARMS = {"hand_l": ("lowerarm_l", "WristLeft", "HandLeft"), "hand_r": ("lowerarm_r", "WristRight", "HandRight")}
+
+
+def _turn_hands(template: Template, anchors: Anchors, joints_cam: np.ndarray, placement: Placement,
+                parts_cam: np.ndarray, placed_joints: np.ndarray) -> None:
+    """Put each placed hand (in place) on the skeleton's wrist, turned as the participant's forearm is turned.
+
+    The similarity placement leaves the hands in the template's A-pose while
+    the participant's arms hang at their own angles: the outline fit then
+    measured shifts of 15-35 cm from the placed hand to its outline and gave
+    up, and a hand moved only by its wrist's translation (§5.2.1) points where
+    the template's forearm pointed. Each hand takes its forearm's rotation
+    from the rest pose (:func:`limb_world_rotations`, from the skeleton's
+    shoulder, elbow and wrist) about the placed template's wrist, which moves
+    onto the skeleton's wrist (when tracked); its outline then places it
+    (:func:`refit_end_parts`), starting from there.
+
+    Parameters
+    ----------
+    parts_cam : (V, 3) float64
+        The placed template, color camera frame; the hands' rows are replaced.
+    placed_joints : (20, 3) float64
+        The placed template's joints, color camera frame; the wrists' and hands' rows are replaced.
+    """
+    world = limb_world_rotations(template, joints_cam, placement)
+    r_place = placement.rotation
+    for part, (forearm, wrist, hand) in HAND_FOREARMS.items():
+        vids = anchors.end_sets.get(part)
+        if vids is None or len(vids) == 0 or forearm not in world:
+            continue
+        rot = r_place @ world[forearm] @ r_place.T
+        iw, ih = JOINT_NAMES.index(wrist), JOINT_NAMES.index(hand)
+        pivot = placed_joints[iw].copy()
+        to = joints_cam[iw] if np.all(np.isfinite(joints_cam[iw])) else pivot
+        parts_cam[vids] = (parts_cam[vids] - pivot) @ rot.T + to
+        placed_joints[ih] = rot @ (placed_joints[ih] - pivot) + to
+        placed_joints[iw] = to
+
+
 #: The share of the head's image height, from its top, whose width sizes the head (the skull, above the ears' base).
 HEAD_BAND = 0.6
 
@@ -522,11 +594,12 @@ class Segmented:
     cam : (V, 3) float64
         ``posed`` placed in the color camera frame, metres.
     parts_cam : (V, 3) float64
-        ``cam`` with the head turned and sized about the neck (where the end
-        anchors start from).
+        ``cam`` with the head turned and sized about the neck and the hands
+        on the skeleton's wrists, turned with the forearms
+        (``hands_from_forearm``): where the end anchors start from.
     placed_joints : (20, 3) float64
         The template's joints posed and placed (the neck's and head's with the
-        head), color camera frame.
+        head, the wrists' and hands' with the hands), color camera frame.
     joints_xy : dict of str to (2,) float64
         The sensor's joints projected into the color image, pixels ``(x, y)``;
         NaN where untracked.
@@ -671,6 +744,8 @@ def segment(template: Template, anchors: Anchors, capture: Capture, contour: np.
     parts_cam[head_vids] = head_s * cam[head_vids] @ head_r.T + head_t
     head_joints = [JOINT_NAMES.index("ShoulderCenter"), JOINT_NAMES.index("Head")]
     placed_joints[head_joints] = head_s * placed_joints[head_joints] @ head_r.T + head_t
+    if params.hands_from_forearm and not params.repose:
+        _turn_hands(template, anchors, joints_cam, placement, parts_cam, placed_joints)
 
     pj = _project(np.nan_to_num(joints_cam, nan=1.0), capture)
     pj[~np.all(np.isfinite(joints_cam), axis=1)] = np.nan
@@ -821,7 +896,7 @@ def place_anchor_targets(template: Template, anchors: Anchors, capture: Capture,
             if not np.all(np.isfinite(measured[j])):
                 raise HumanModelError(f"placing the {part.replace('_', ' ')} needs the {END_PART_JOINTS[part]} "
                                       "joint; it is not tracked")
-            targets_cam[vids] = cam[vids] + (measured[j] - segmented.placed_joints[j])
+            targets_cam[vids] = parts_cam[vids] + (measured[j] - segmented.placed_joints[j])
     targets = segmented.placement.inverse(targets_cam[idx])
     if segmented.transforms is not None:  # back to the rest pose through each anchor's own blended bone transform
         m = blended_transforms(template, segmented.transforms, idx)

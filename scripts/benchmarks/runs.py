@@ -43,7 +43,7 @@ def mode_params(mode: str):
 
     base = pipeline.PipelineParams()
     printed = dict(contour_joints=False, limb_guide=False, depth_joints=False, depth_surface=False, body_prior=False,
-                   head_from_outline=False, head_tilt_from_joints=True)
+                   head_from_outline=False, head_tilt_from_joints=True, hands_from_forearm=False)
     if mode == "ours_contour":
         return dataclasses.replace(base, reshape=reshaping.ReshapeParams(depth_surface=False, body_prior=False))
     if mode == "ours_depth":

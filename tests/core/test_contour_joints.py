@@ -130,3 +130,32 @@ def test_reshaping_places_end_parts_by_the_outline(prepared, template_capture):
     err_fit, err_off = foot_error(with_fit), foot_error(without)
     assert err_off > 0.03 and err_fit < 0.01, (err_off, err_fit)
     assert with_fit.reshape.contour_joints is not None and without.reshape.contour_joints is None
+
+
+def test_a_hand_cut_short_by_the_silhouette_stays_at_its_wrist_along_its_length(prepared, scene):
+    """The silhouette loses fingertips (skin-coloured backgrounds): the outline's tip is then not the hand's."""
+    from humanmodel_addon.core.contour_joints import PART_GAPS, _tip_direction
+
+    placed, joints, seg, k = scene
+    outline_idx = {}
+    m = len(seg.points)
+    a, b = int(seg.paths[PART_GAPS["hand_l"]][-1]), int(seg.paths[PART_GAPS["hand_l"] + 1][0])
+    outline_idx = np.arange(a + 1, b) if b > a else np.concatenate([np.arange(a + 1, m), np.arange(0, b)])
+    d = _tip_direction("hand_l", seg.points[outline_idx], seg)
+    cut = 0.5 * (seg.points[a] + seg.points[b])
+    along = seg.points[outline_idx] @ d
+    limit = cut @ d + 0.5 * (along.max() - cut @ d)   # the hand's outline ends half-way to its tip
+    points = seg.points.copy()
+    beyond = outline_idx[along > limit]
+    points[beyond] -= np.outer(points[beyond] @ d - limit, d)
+    cut_seg = dataclasses.replace(seg, points=points)
+    lost_m = (along.max() - limit) * joints[JOINT_NAMES.index("WristLeft"), 2] / k.fx
+    fit = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k)
+    naive = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k,
+                               params=ContourJointsParams(cut_hand_ratio=0.0))
+    assert any("hand l" in w and "cut short" in w for w in fit.warnings), fit.warnings
+    px = 2.5 / k.fx
+    assert np.linalg.norm(fit.part_shifts["hand_l"]) < 1.5 * px, np.linalg.norm(fit.part_shifts["hand_l"]) / px
+    # without the rule the hand is pulled back into the cut by what the silhouette lost
+    assert np.linalg.norm(naive.part_shifts["hand_l"]) > 0.8 * lost_m
+    assert "hand_r" in fit.part_shifts and not any("hand r" in w for w in fit.warnings)

@@ -90,3 +90,37 @@ def test_a_capture_without_skeleton_gets_an_estimated_one(prepared):
     assert any("estimated" in w for w in result.warnings)
     assert result.vertices.shape == prepared.template.vertices.shape
 
+
+
+def test_the_hands_turn_with_the_participants_forearms(prepared):
+    """A participant whose arm hangs at another angle than the template's: the hand takes its forearm's turn."""
+    from humanmodel_addon.core.template import pose_transforms, skin
+
+    t, anchors = prepared.template, prepared.anchors
+    rest = t.joint_positions()
+
+    def turn(axis_hint, about, deg):  # a rotation about an axis across the bone (no twist the joints cannot see)
+        axis = np.cross(about, axis_hint)
+        axis /= np.linalg.norm(axis)
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        kx = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        return np.eye(3) + s * kx + (1 - c) * kx @ kx
+
+    j = {n: rest[JOINT_NAMES.index(n)] for n in ("ShoulderLeft", "ElbowLeft", "WristLeft")}
+    upper = turn([0, 1.0, 0], j["ElbowLeft"] - j["ShoulderLeft"], 25.0)
+    fore = turn([0, 1.0, 0], upper @ (j["WristLeft"] - j["ElbowLeft"]), 30.0)
+    transforms = pose_transforms(t, {"upperarm_l": upper, "lowerarm_l": upper.T @ fore @ upper})
+    posed = skin(t, transforms)
+    joints = reshaping._posed_joints(t, transforms)
+    placement = reshaping.Placement(scale=1.0, rotation=np.eye(3), translation=np.zeros(3))
+    parts, placed_joints = t.vertices.copy(), rest.copy()
+    reshaping._turn_hands(t, anchors, joints, placement, parts, placed_joints)
+    hand = anchors.end_sets["hand_l"]
+    np.testing.assert_allclose(parts[hand], posed[hand], atol=1e-6)
+    np.testing.assert_allclose(placed_joints[JOINT_NAMES.index("HandLeft")], joints[JOINT_NAMES.index("HandLeft")],
+                               atol=1e-6)
+    # the right arm kept the template's pose: its hand did not move
+    np.testing.assert_allclose(parts[anchors.end_sets["hand_r"]], t.vertices[anchors.end_sets["hand_r"]], atol=1e-9)
+    # translated only (§5.2.1), the fingers would be centimetres off
+    shifted = t.vertices[hand] + (joints[JOINT_NAMES.index("WristLeft")] - j["WristLeft"])
+    assert np.linalg.norm(shifted - posed[hand], axis=1).mean() > 0.02
