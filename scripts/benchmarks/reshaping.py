@@ -35,6 +35,12 @@ MODES = (("ours", "ours (outline ends, limb guide, depth, prior)"), ("ours_depth
 PLACED = ("placed", "template, only placed")
 #: Vertex subsets with their own same-vertex figures: (key prefix, template end parts or None = the rest).
 VERTEX_PARTS = (("body", None), ("head", ("head",)), ("hands", ("hand_l", "hand_r")), ("feet", ("foot_l", "foot_r")))
+#: The body (no end parts) split by each vertex's dominant bone: (key prefix, bones).
+BODY_REGIONS = (("torso", ("Root", "pelvis", "spine_01", "spine_02", "spine_03", "neck_01", "clavicle_l", "clavicle_r")),
+                ("arms", ("upperarm_l", "upperarm_r", "lowerarm_l", "lowerarm_r")),
+                ("legs", ("thigh_l", "thigh_r", "calf_l", "calf_r")))
+#: Every region with its own figures, in the order bench.md shows them.
+REGIONS = ("all", "body", "torso", "arms", "legs", "head", "hands", "feet")
 #: Table 6.2 (real data): Xiong's, Kraevoy's, Xiong's + RC.
 DISSERTATION_DIFF = {"xiong": 1.3515, "kraevoy": 1.6955, "truth": 1.0298}
 
@@ -66,6 +72,7 @@ def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
 def run(ctx) -> Section:
     from humanmodel_addon.core.evaluation import (chamfer, end_part_filter, model_contour_diff, model_coverage,
                                                       vertex_errors)
+    from humanmodel_addon.core.mesh import vertex_normals
     from humanmodel_addon.core.raster import quads_to_triangles
     from humanmodel_addon.core.reshaping import model_camera_vertices
 
@@ -76,19 +83,30 @@ def run(ctx) -> Section:
     body = np.setdiff1d(np.arange(template.n_vertices), end)
     parts = {name: (body if bones is None else np.concatenate([template.part_vertices(b) for b in bones]))
              for name, bones in VERTEX_PARTS}
+    dominant = np.asarray(template.bone_names)[np.argmax(template.weight_matrix(), axis=1)]
+    for name, bones in BODY_REGIONS:
+        parts[name] = body[np.isin(dominant[body], bones)]
     people = participants(ctx)
     all_modes = MODES + (PLACED,)
     rows = {m: [] for m, _ in all_modes}
     placed_template = []
 
     def honest(cam, true_cam) -> dict:
-        """Same-vertex and chamfer figures, mm."""
+        """Same-vertex and chamfer figures, mm; per region also the error along the true surface's normal
+        (``<region>_normal_mm``, mean |e . n|) and across it (``<region>_tangential_mm``: sliding)."""
         ve = vertex_errors(cam, true_cam, parts=parts)
         ch = chamfer(cam, true_cam)
         out = {"vertex_mean_mm": 1000 * ve["all"]["mean"], "vertex_p95_mm": 1000 * ve["all"]["p95"]}
-        for name, _ in VERTEX_PARTS:
+        for name in REGIONS[1:]:
             out[f"{name}_vertex_mean_mm"] = 1000 * ve[name]["mean"]
             out[f"{name}_vertex_p95_mm"] = 1000 * ve[name]["p95"]
+        e, normals = cam - true_cam, vertex_normals(true_cam, tris)
+        along = np.sum(e * normals, axis=1)
+        tangential = np.linalg.norm(e - along[:, None] * normals, axis=1)
+        for name in REGIONS:
+            idx = slice(None) if name == "all" else parts[name]
+            out[f"{name}_normal_mm"] = 1000 * float(np.abs(along[idx]).mean())
+            out[f"{name}_tangential_mm"] = 1000 * float(tangential[idx].mean())
         out["chamfer_model_to_truth_mm"] = 1000 * ch["a_to_b"]["mean"]
         out["chamfer_truth_to_model_mm"] = 1000 * ch["b_to_a"]["mean"]
         return out
@@ -130,7 +148,8 @@ def run(ctx) -> Section:
         return float(np.mean(vals)) if vals else float("nan")
 
     keys = ("diff_px", "mean_3d_mm", "p95_3d_mm", "wrong_matches", "seconds", "vertex_mean_mm", "vertex_p95_mm",
-            *[f"{n}_vertex_{s}_mm" for n, _ in VERTEX_PARTS for s in ("mean", "p95")],
+            *[f"{n}_vertex_{s}_mm" for n in REGIONS[1:] for s in ("mean", "p95")],
+            *[f"{n}_{s}_mm" for n in REGIONS for s in ("tangential", "normal")],
             "chamfer_model_to_truth_mm", "chamfer_truth_to_model_mm")
     summary = {m: {k: mean(m, k) for k in keys if any(k in r for r in rows[m]) or m != PLACED[0]}
                for m, _ in all_modes}
@@ -169,6 +188,9 @@ def run(ctx) -> Section:
                               for n in ("", "body_", "head_", "hands_", "feet_")]
                    + [f"{summary[m]['chamfer_model_to_truth_mm']:.1f} / {summary[m]['chamfer_truth_to_model_mm']:.1f}",
                       f"{summary[m]['diff_px']:.3f}"] for m, label in side]
+    region_rows = [[label] + [f"{summary[m][f'{n}_vertex_mean_mm' if n != 'all' else 'vertex_mean_mm']:.1f} "
+                              f"({summary[m][f'{n}_tangential_mm']:.1f} / {summary[m][f'{n}_normal_mm']:.1f})"
+                              for n in REGIONS] for m, label in side]
     per_vertex = [[i + 1] + [f"{rows[m][i]['vertex_mean_mm']:.1f} / {rows[m][i]['vertex_p95_mm']:.1f}"
                              if "vertex_mean_mm" in rows[m][i] else "failed" for m, _ in side]
                   for i in range(len(people))]
@@ -177,6 +199,10 @@ def run(ctx) -> Section:
                  "distances both ways (chamfer), mean, mm; means over the participants:\n\n"
                  + md_table(["mode", "all vertices", "body (no end parts)", "head", "hands", "feet",
                              "chamfer model→truth / truth→model", "Diff px"], honest_rows)
+                 + "\nPer region (the body without end parts split by each vertex's dominant bone): same-vertex "
+                   "error, mean mm (its part across the true surface, i.e. sliding along it / along the true "
+                   "surface's normal, mean mm):\n\n"
+                 + md_table(["mode", *REGIONS], region_rows)
                  + "\nSame-vertex error per participant, all vertices, mean / p95, mm:\n\n"
                  + md_table(["#"] + [label for _, label in side], per_vertex) + "\n")
     md = ("Model-contour Diff, px (§6.3.2; head, hands, feet excluded):\n\n" + md_table(header, diff_table)
