@@ -367,3 +367,153 @@ def global_sampling_matting(color: np.ndarray, trimap: np.ndarray, depth: np.nda
     return MattingResult(alpha=alpha, cost=cost_img, fg_xy=problem.fg_yx[fi][:, ::-1].copy(),
                          bg_xy=problem.bg_yx[bj][:, ::-1].copy(), unknown_xy=problem.unknown_yx[:, ::-1].copy(),
                          n_fg=len(problem.fg_yx), n_bg=len(problem.bg_yx))
+
+
+
+#: The 3 x 3 window's offsets (dy, dx), row-major, and the 5 x 5 offsets two pixels of one window can be apart.
+_WINDOW = np.array([(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+
+
+def _inverse_sym3(c: np.ndarray) -> np.ndarray:
+    """Inverses of symmetric positive definite 3 x 3 matrices, (K, 3, 3) -> (K, 3, 3), by cofactors."""
+    a, b, cc = c[:, 0, 0], c[:, 0, 1], c[:, 0, 2]
+    d, e, f = c[:, 1, 1], c[:, 1, 2], c[:, 2, 2]
+    A, B, C = d * f - e * e, cc * e - b * f, b * e - cc * d
+    D, E, F = a * f - cc * cc, b * cc - a * e, a * d - b * b
+    det = a * A + b * B + cc * C
+    out = np.stack([A, B, C, B, D, E, C, E, F], axis=1).reshape(-1, 3, 3)
+    return out / det[:, None, None]
+
+
+def matting_laplacian_stencil(color: np.ndarray, trimap: np.ndarray, *, eps: float = 1e-6):
+    """Levin et al.'s matting Laplacian (closed-form matting, 3 x 3 windows) on the rows of the unknown pixels.
+
+    Window ``k`` adds ``delta_ij - (1 + (I_i - mu_k)^T (Sigma_k + eps/9 I_3)^-1 (I_j - mu_k)) / 9`` to every
+    pair ``(i, j)`` of its pixels (Levin, Lischinski and Weiss, PAMI 2008, eq. 12). Only the windows that
+    hold an unknown pixel are summed, which makes the rows of the unknown pixels exact; two pixels of one
+    window are at most 2 apart, so each row is a 5 x 5 stencil.
+
+    Parameters
+    ----------
+    color : (H, W, 3) uint8 or float
+        RGB; uint8 is scaled to 0..1, floats are taken as 0..1.
+    trimap : (H, W) uint8
+        Its unknown pixels must lie at least 2 pixels inside the image border
+        (:func:`refine_alpha` pads the image).
+    eps : float
+        Regulariser of the window covariances (colours in 0..1).
+
+    Returns
+    -------
+    stencil : (25, N) float64
+        ``stencil[o, u]`` is ``L[u, u + offset_o]`` for the unknown pixel ``u`` (row-major order, as
+        ``np.argwhere(trimap == UNKNOWN)``) and the offset ``o = (dy + 2) * 5 + (dx + 2)``.
+    neighbour : (25, N) int64
+        Flat (row-major) image index of ``u + offset_o``.
+    """
+    img = color.astype(np.float64)
+    if color.dtype == np.uint8:
+        img /= 255.0
+    H, W = trimap.shape
+    unknown = trimap == UNKNOWN
+    # windows with an unknown pixel: centres within one pixel of one (never on the image border)
+    near = ndimage.binary_dilation(unknown, structure=np.ones((3, 3), bool))
+    near[[0, -1], :] = False
+    near[:, [0, -1]] = False
+    cy, cx = np.nonzero(near)
+    wy = cy[:, None] + _WINDOW[None, :, 0]
+    wx = cx[:, None] + _WINDOW[None, :, 1]
+    d = img[wy, wx]  # (K, 9, 3)
+    d -= d.mean(axis=1, keepdims=True)
+    cov = np.matmul(d.transpose(0, 2, 1), d) / 9.0 + (eps / 9.0) * np.eye(3)
+    vals = np.matmul(np.matmul(d, _inverse_sym3(cov)), d.transpose(0, 2, 1))  # (K, 9, 9)
+    vals += 1.0
+    vals /= -9.0
+    vals[:, np.arange(9), np.arange(9)] += 1.0
+    # row u gathers, from each window k = u - offset_n holding it as its n-th pixel, the pairs (n, m) at the
+    # offsets m - n (a missing window is the appended zero row)
+    window_of = np.full(H * W, len(cy), np.int64)
+    window_of[cy * W + cx] = np.arange(len(cy))
+    vals = np.concatenate([vals.reshape(len(cy), 81), np.zeros((1, 81))])
+    uflat = np.flatnonzero(unknown.ravel())
+    stencil = np.zeros((25, len(uflat)))
+    for n, (dy, dx) in enumerate(_WINDOW):
+        rows = vals[window_of[uflat - (dy * W + dx)], 9 * n:9 * n + 9]  # (N, 9) over m
+        stencil[(_WINDOW[:, 0] - dy + 2) * 5 + (_WINDOW[:, 1] - dx + 2)] += rows.T
+    offs = np.array([dy * W + dx for dy in range(-2, 3) for dx in range(-2, 3)])
+    return stencil, uflat[None, :] + offs[:, None]
+
+
+def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confidence: np.ndarray, *,
+                 data_weight: float = 0.1, eps: float = 1e-6, iterations: int = 60) -> np.ndarray:
+    """The sampled matte smoothed by the matting Laplacian, as global sampling's own post-process (§3.3).
+
+    He et al. refine the per-pixel alpha of the chosen pairs with a
+    matting-Laplacian energy whose data term is weighted by each pixel's
+    confidence (the scheme of Rhemann et al. / Gastal and Oliveira): the known
+    pixels stay fixed and the unknown ones minimise::
+
+        alpha^T L alpha + data_weight * sum_u confidence_u (alpha_u - sampled_u)^2
+
+    so pixels whose colour the pair explains well keep their alpha and
+    ambiguous ones take it from their neighbours along the image's colour
+    lines. Solved by conjugate gradients with a Jacobi preconditioner, started
+    from the sampled matte.
+
+    Parameters
+    ----------
+    color : (H, W, 3) uint8 or float
+    trimap : (H, W) uint8
+    alpha : (H, W) float32
+        The sampled matte (1 / 0 on known foreground / background).
+    confidence : (H, W) float
+        Non-negative weight of each unknown pixel's sampled alpha (ignored elsewhere), 0..1 for the
+        pair's confidence alone.
+    data_weight : float
+        ``data_weight`` above.
+    eps : float
+        See :func:`matting_laplacian_stencil`.
+    iterations : int
+        Conjugate-gradient steps.
+
+    Returns
+    -------
+    (H, W) float32
+        0..1; equal to ``alpha`` outside the unknown band.
+    """
+    from scipy import sparse
+    from scipy.sparse.linalg import LinearOperator, cg
+
+    if not (trimap == UNKNOWN).any():
+        return np.asarray(alpha, np.float32).copy()
+    pad = 2  # the band may reach the border: windows there see the border's colours repeated
+    color = np.pad(color, ((pad, pad), (pad, pad), (0, 0)), mode="edge")
+    trimap = np.pad(trimap, pad, mode="edge")
+    alpha = np.pad(np.asarray(alpha, np.float32), pad, mode="edge")
+    confidence = np.pad(np.asarray(confidence, np.float64), pad, mode="edge")
+    ring = np.ones(trimap.shape, bool)
+    ring[pad:-pad, pad:-pad] = False
+    trimap[ring & (trimap == UNKNOWN)] = 0  # the padding is known, at the edge's sampled alpha
+    stencil, nb = matting_laplacian_stencil(color, trimap, eps=eps)
+    flat_alpha = np.asarray(alpha, np.float64).ravel()
+    unknown = (trimap == UNKNOWN).ravel()
+    N = stencil.shape[1]
+    lookup = np.full(unknown.size, -1, np.int64)
+    lookup[unknown] = np.arange(N)
+    col = lookup[nb]  # (25, N): -1 where the neighbour is known
+    known_nb = col < 0
+    rhs = -(stencil * np.where(known_nb, flat_alpha[nb], 0.0)).sum(axis=0)
+    u = np.flatnonzero(unknown)
+    conf = data_weight * np.maximum(np.asarray(confidence, np.float64).ravel()[u], 0.0)
+    sampled = flat_alpha[u]
+    rhs += conf * sampled
+    data = np.where(known_nb, 0.0, stencil)
+    data[12] += conf  # the centre offset is the diagonal
+    col = np.where(known_nb, np.arange(N)[None, :], col)
+    A = sparse.csr_matrix((data.T.ravel(), col.T.ravel(), np.arange(0, 25 * N + 1, 25)), shape=(N, N))
+    diag = data[12]
+    M = LinearOperator((N, N), matvec=lambda x: x / diag, dtype=np.float64)
+    sol, _ = cg(A, rhs, x0=sampled, maxiter=iterations, M=M, rtol=1e-8)
+    out = np.asarray(alpha, np.float32).copy()
+    out.ravel()[u] = np.clip(sol, 0.0, 1.0)
+    return out[pad:-pad, pad:-pad].copy()

@@ -26,7 +26,7 @@ from . import contour as _contour
 from .camera import depth_points_to_color
 from .capture import NOT_TRACKED, Capture
 from .errors import HumanModelError
-from .matting import global_sampling_matting
+from .matting import global_sampling_matting, refine_alpha
 from .rough_mask import RoughMask, rough_mask
 from .skeleton import JOINT_NAMES
 from .trimap import make_trimap
@@ -124,6 +124,30 @@ class SilhouetteParams:
     lost_part_reach_px : int
         How far from a lost piece (pixels, inside the rough mask) the rough
         mask is put back: far enough for fingertips beyond the certain core.
+    refine : bool
+        Smooth the sampled matte with the matting Laplacian, global sampling's
+        own post-process (He et al. refine the per-pixel alphas of the chosen
+        pairs with a confidence-weighted matting-Laplacian energy; see
+        :func:`.matting.refine_alpha`). The dissertation does not say whether
+        it kept that step. Each pixel's sampled alpha weighs
+        ``refine_weight * exp(-cost / refine_cost_scale)`` against its
+        neighbours: ``refine_cost_scale`` 0.0235 is the public ports' 6 grey
+        levels (``exp(-cost / 6)`` on 0..255 colours). On the tuning seeds 3
+        and 5 of the evaluation generator (``scripts/simulate.py --preset
+        evaluation`` physics, tuning photographs) mean Diff 0.558 -> 0.399 and
+        0.380 -> 0.289 px; ``refine_weight`` 0.03 / 0.1 / 0.3 gave 0.389 / 0.399
+        / 0.434 px on seed 3 with larger gaps at 0.03.
+    refine_eps, refine_iterations
+        Window-covariance regulariser of the Laplacian (colours 0..1) and
+        conjugate-gradient steps (60 is within 4e-4 mean alpha of the exact solution).
+    hand_grow_m, hand_grow_tolerance_m : float
+        Within ``end_region_m`` of each hand joint, the rough mask grows by up
+        to ``hand_grow_m`` (metres at the person) over pixels whose registered
+        depth lies within ``hand_grow_tolerance_m`` of the hand's own: the
+        body index loses fingers its depth still measures
+        (:func:`grow_along_depth`). 0 turns it off. On tuning seed 5 the
+        largest contour gap of two participants went 9.5 -> 3.5 and 9.5 ->
+        3.1 px, the others unchanged.
     """
 
     shift_r: float = 4.0
@@ -156,6 +180,13 @@ class SilhouetteParams:
     depth_floor: bool = True
     end_band_m: float = 0.02
     end_region_m: float = 0.15
+    refine: bool = True
+    refine_weight: float = 0.1
+    refine_cost_scale: float = 0.0235
+    refine_eps: float = 1e-6
+    refine_iterations: int = 60
+    hand_grow_m: float = 0.05
+    hand_grow_tolerance_m: float = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -401,6 +432,65 @@ def _end_part_regions(capture: Capture, rough, params: SilhouetteParams):
     return wide.astype(bool), 2 * max(half, params.trimap_window // 2) + 1
 
 
+def grow_along_depth(mask: np.ndarray, depth: np.ndarray, region: np.ndarray, *, tolerance_m: float,
+                     steps: int) -> np.ndarray:
+    """The rough mask grown, inside ``region``, over pixels whose registered depth continues the person's.
+
+    The sensor's body index loses thin parts (fingers) that its depth still
+    measures: a pixel next to the mask whose depth lies within ``tolerance_m``
+    of the median depth of the mask inside its ``region`` joins it, step by
+    step (a geodesic growth of at most ``steps`` pixels).
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+        The shifted rough mask (color space).
+    depth : (H, W) float32
+        Its registered depth, metres, NaN where none.
+    region : (H, W) int
+        0 outside; each positive label is one part (a hand) with its own depth.
+    tolerance_m : float
+    steps : int
+
+    Returns
+    -------
+    (H, W) bool
+    """
+    out = mask.copy()
+    for label in np.unique(region[region > 0]):
+        inside = region == label
+        own = depth[inside & mask]
+        own = own[np.isfinite(own)]
+        if not len(own):
+            continue
+        with np.errstate(invalid="ignore"):
+            candidate = (inside & np.isfinite(depth) & (np.abs(depth - float(np.median(own))) <= tolerance_m)
+                         ).astype(np.uint8)
+        grown = (out & inside).astype(np.uint8)
+        for _ in range(steps):
+            nxt = cv2.dilate(grown, np.ones((3, 3), np.uint8)) & candidate | grown
+            if np.array_equal(nxt, grown):
+                break
+            grown = nxt
+        out |= grown.astype(bool)
+    return out
+
+
+def _hand_regions(capture: Capture, rough, params: SilhouetteParams) -> tuple[np.ndarray, float]:
+    """Disks of ``end_region_m`` around each projected hand joint (labels 1, 2) and the pixels per metre."""
+    joints_xy = _joints_in_color(capture, rough.shift_line)
+    region = np.zeros(rough.mask.shape, np.int32)
+    depth = float(np.nanmedian(rough.depth[rough.mask])) if rough.mask.any() else math.nan
+    if capture.calibration is None or not math.isfinite(depth) or depth <= 0:
+        return region, math.nan
+    px = capture.calibration.color.fx / depth
+    for label, name in enumerate(("HandLeft", "HandRight"), start=1):
+        if name in joints_xy:
+            x, y = joints_xy[name]
+            cv2.circle(region, (int(round(x)), int(round(y))), int(round(params.end_region_m * px)), label, -1)
+    return region, px
+
+
 def project_head(capture: Capture) -> tuple[Optional[np.ndarray], Optional[float]]:
     """The Head joint in color pixels and its color-camera depth (metres), or (None, None).
 
@@ -502,18 +592,28 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     timings = {}
     t0 = time.perf_counter()
     rough = rough_silhouette(capture, params=params)
+    if params.hand_grow_m > 0:
+        region, px = _hand_regions(capture, rough, params)
+        if math.isfinite(px):
+            grown = grow_along_depth(rough.mask, rough.depth, region, tolerance_m=params.hand_grow_tolerance_m,
+                                     steps=max(1, int(round(params.hand_grow_m * px))))
+            rough = dataclasses.replace(rough, mask=grown)
     t1 = time.perf_counter()
     wide, wide_window = _end_part_regions(capture, rough, params)
     trimap = make_trimap(rough.mask, window=params.trimap_window, wide=wide, wide_window=wide_window)
     t2 = time.perf_counter()
     matte = global_sampling_matting(capture.color, trimap, rough.depth, w_c=params.w_c, w_s=params.w_s,
                                     w_d=params.w_d, iterations=params.iterations, beta=params.beta, seed=seed)
+    alpha = matte.alpha
+    if params.refine:
+        confidence = np.exp(-np.nan_to_num(matte.cost, nan=0.0) / params.refine_cost_scale)
+        alpha = refine_alpha(capture.color, trimap, alpha, confidence, data_weight=params.refine_weight,
+                             eps=params.refine_eps, iterations=params.refine_iterations)
     t3 = time.perf_counter()
     head_xy, head_z = project_head(capture)
     halfwidth = 20.0
     if head_xy is not None and capture.calibration is not None:
         halfwidth = params.head_halfwidth_m * capture.calibration.color.fx / head_z
-    alpha = matte.alpha
     smoothed, mask, pts, normals = contour_from_alpha(alpha, params=params, head_xy=head_xy,
                                                       head_halfwidth=halfwidth)
     warnings: list[str] = []

@@ -173,3 +173,66 @@ def test_silhouette_matting_rejects_bad_weights_and_trimaps():
     no_bg = np.where(trimap == 0, 128, trimap).astype(np.uint8)
     with pytest.raises(HumanModelError, match="no known background"):
         global_sampling_matting(color, no_bg, depth)
+
+
+def _levin_laplacian_dense(img, eps):
+    """Levin et al.'s matting Laplacian over every interior 3x3 window, by loops (the reference)."""
+    H, W = img.shape[:2]
+    L = np.zeros((H * W, H * W))
+    for cy in range(1, H - 1):
+        for cx in range(1, W - 1):
+            ids = [(cy + dy) * W + cx + dx for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+            I = img.reshape(-1, 3)[ids]
+            mu = I.mean(axis=0)
+            S = np.linalg.inv((I - mu).T @ (I - mu) / 9 + eps / 9 * np.eye(3))
+            L[np.ix_(ids, ids)] += np.eye(9) - (1 + (I - mu) @ S @ (I - mu).T) / 9
+    return L
+
+
+def test_silhouette_laplacian_stencil_matches_levin_on_unknown_rows():
+    from humanmodel_addon.core.matting import matting_laplacian_stencil
+
+    rng = np.random.default_rng(4)
+    color = rng.integers(0, 256, (11, 12, 3)).astype(np.uint8)
+    trimap = np.zeros((11, 12), np.uint8)
+    trimap[2:9, 6:10] = 255
+    trimap[3:8, 4:7] = 128
+    L = _levin_laplacian_dense(color / 255.0, 1e-4)
+    stencil, nb = matting_laplacian_stencil(color, trimap, eps=1e-4)
+    x = rng.random(color.shape[0] * color.shape[1])
+    u = np.flatnonzero(trimap.ravel() == 128)
+    np.testing.assert_allclose((stencil * x[nb]).sum(axis=0), (L @ x)[u], atol=1e-9)
+    # constants are in its null space
+    np.testing.assert_allclose(stencil.sum(axis=0), 0.0, atol=1e-9)
+
+
+def test_silhouette_refine_alpha_denoises_low_confidence_pixels_and_keeps_known():
+    from humanmodel_addon.core.matting import refine_alpha
+
+    rng = np.random.default_rng(5)
+    color, alpha, _ = _smooth_scene(rng, 30, 9.0, 1.0)
+    trimap = make_trimap(alpha >= 0.5, window=5)
+    u = trimap == 128
+    noisy = np.where(trimap == 255, 1.0, 0.0).astype(np.float32)
+    noisy[u] = np.clip(alpha[u] + rng.normal(0, 0.3, u.sum()), 0, 1)
+    confidence = np.full(alpha.shape, 0.05)
+    out = refine_alpha(color, trimap, noisy, confidence, data_weight=0.1)
+    assert out.shape == alpha.shape and out.dtype == np.float32
+    np.testing.assert_array_equal(out[~u], noisy[~u])
+    assert out.min() >= 0 and out.max() <= 1
+    assert np.abs(out[u] - alpha[u]).mean() < 0.5 * np.abs(noisy[u] - alpha[u]).mean()
+    # fully confident pixels keep their sampled alpha (the data term dominates)
+    kept = refine_alpha(color, trimap, noisy, np.full(alpha.shape, 1e6), data_weight=1.0)
+    np.testing.assert_allclose(kept[u], noisy[u], atol=1e-3)
+
+
+def test_silhouette_refine_alpha_band_on_the_image_border():
+    from humanmodel_addon.core.matting import refine_alpha
+
+    rng = np.random.default_rng(6)
+    color, alpha, _ = _smooth_scene(rng, 24, 8.0, 1.0)
+    trimap = make_trimap(alpha >= 0.5, window=5)
+    trimap[:, :2] = 128  # the band touches the left border
+    sampled = np.where(trimap == 255, 1.0, 0.0).astype(np.float32)
+    out = refine_alpha(color, trimap, sampled, np.full(alpha.shape, 0.5))
+    assert np.all(np.isfinite(out)) and out.min() >= 0 and out.max() <= 1

@@ -263,3 +263,25 @@ def test_silhouette_most_of_the_person_mapping_outside_the_colour_image_blames_t
         extract_silhouette(dataclasses.replace(cap, calibration=wrong))
     with pytest.raises(HumanModelError, match="the person touches the image border"):
         extract_silhouette(_capture(people=(30.0,))[0])  # a real person at the edge keeps its message
+
+
+def test_silhouette_rough_mask_grows_over_fingers_its_depth_measures():
+    from humanmodel_addon.core.silhouette import grow_along_depth
+
+    mask = np.zeros((40, 60), bool)
+    mask[15:22, 5:30] = True  # forearm and palm
+    depth = np.full(mask.shape, 3.5, np.float32)  # the wall
+    depth[mask] = 2.0
+    depth[16:20, 30:40] = 2.03  # fingers: measured, not in the body index
+    depth[10:30, 42:50] = 2.6  # a pole half a metre behind, not touching the fingers
+    depth[25:30, 25:35] = np.nan  # no data
+    region = np.zeros(mask.shape, np.int32)
+    region[5:35, 20:55] = 1
+    grown = grow_along_depth(mask, depth, region, tolerance_m=0.1, steps=20)
+    assert grown[16:20, 30:40].all()  # the fingers joined
+    assert not grown[10:30, 42:50].any() and not grown[25:30, 25:35].any()
+    assert (grown & ~mask).sum() == 40
+    # at most ``steps`` pixels out, and only inside the hand's region
+    assert grow_along_depth(mask, depth, region, tolerance_m=0.1, steps=3)[16:20, 30:40].sum() == 12
+    region[:, 30:] = 0
+    np.testing.assert_array_equal(grow_along_depth(mask, depth, region, tolerance_m=0.1, steps=20), mask)
