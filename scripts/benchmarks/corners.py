@@ -58,6 +58,9 @@ TUNING_SETS = [
     ("tuning-closed", "closed", 103, 240),
 ]
 GOAL_JITTERED_AON = 0.95
+#: Stroke sizes (bounding-box diagonal, px) the jittered sets are also split by: a hand's jitter is the same in
+#: pixels whatever the size, so small strokes carry the most of it relative to their shape.
+SIZE_BANDS = {"50-120 px": (0.0, 120.0), "120-250 px": (120.0, 250.0), "250-560 px": (250.0, float("inf"))}
 #: IStraw with its noise handling switched on one step at a time (the ablation table); the last
 #: cumulative row is the default ``IStrawParams()``; the alternatives below it were measured and left off.
 _P = C.PUBLISHED_ISTRAW
@@ -209,6 +212,12 @@ def _jittered(rows: dict) -> str:
             if part:
                 split[name] = _evaluate(part, C.Variant.ISTRAW)[0].all_or_nothing_accuracy
         rows[f"{label}/istraw_by_timestamps"] = split
+        by_size = {}
+        for name, (lo, hi) in SIZE_BANDS.items():
+            part = [s for s in strokes if lo <= float(np.linalg.norm(np.ptp(s.points, axis=0))) < hi]
+            if part:
+                by_size[name] = _evaluate(part, C.Variant.ISTRAW)[0].all_or_nothing_accuracy
+        rows[f"{label}/istraw_by_size"] = by_size
         per_class = {name: {"istraw": classes["istraw"][name], "shortstraw": classes["shortstraw"][name]}
                      for name in sorted(classes["istraw"])}
         rows[f"{label}/per_class_all_or_nothing"] = per_class
@@ -225,6 +234,7 @@ def _jittered(rows: dict) -> str:
                                     for n, c in per_class.items()]))
         md.append(f"\nIStraw all-or-nothing with timestamps / without: " + " / ".join(
             f"{split[k]:.3f}" for k in ("with_timestamps", "without_timestamps") if k in split)
+            + "; by bounding-box diagonal " + ", ".join(f"{k} {v:.3f}" for k, v in by_size.items())
             + f". Goal IStraw ≥ {GOAL_JITTERED_AON}: measured {aon['istraw']:.3f} → "
             f"{'met' if goal else 'NOT met'}; IStraw ≥ ShortStraw on every class: {'yes' if beats else 'no'}.\n")
     return "".join(md)
