@@ -257,6 +257,25 @@ def primitive_mannequin(body, rig):
     return man
 
 
+def vertex_order(seed: int):
+    """A builder: the shipped mesh with its vertices in another order (Blender's Sort Mesh Elements, Randomize,
+    ``seed``) and untagged: the same mesh as far as a user can see, numbered otherwise, so none of the shipped
+    template's prepared data (anchors, encoding) is found for it and all of it is made on the first build."""
+    def builder(body, rig):
+        import bpy
+
+        for o in list(bpy.context.view_layer.objects):
+            o.select_set(o == body)
+        bpy.context.view_layer.objects.active = body
+        bpy.ops.object.mode_set(mode="EDIT")
+        bpy.ops.mesh.select_all(action="SELECT")
+        bpy.ops.mesh.sort_elements(type="RANDOMIZE", elements={"VERT"}, seed=seed)
+        bpy.ops.object.mode_set(mode="OBJECT")
+        untag(body, rig)
+        return body
+    return builder
+
+
 KINDS = {
     "shipped": lambda body, rig: None,
     "mixamo": rename({k: "mixamorig:" + v for k, v in MIXAMO.items()}, lambda v: v.replace("Left", "Right")),
@@ -271,6 +290,7 @@ KINDS = {
     "subdivided": modifier_applied("SUBSURF", levels=1),
     "voxel_remeshed": voxel_remeshed,
     "primitive_mannequin": primitive_mannequin,
+    "shipped_vertex_order_1": vertex_order(1),
     "materials_two_uv_maps": materials_two_uv_maps,
 }
 
