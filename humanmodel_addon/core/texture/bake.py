@@ -237,10 +237,18 @@ def bake_side(size: int, color_shape: tuple, params: "TextureParams" = None) -> 
     return min(int(size), max(8, 1 << int(np.ceil(np.log2(1.25 * longer)))))
 
 
+#: Texel types :func:`_nearest_up` resizes with OpenCV (several times faster than two ``np.repeat``).
+_NEAREST_CV_TYPES = (np.dtype(bool), np.dtype(np.uint8), np.dtype(np.int32), np.dtype(np.float32))
+
+
 def _nearest_up(image: np.ndarray, size: int) -> np.ndarray:
     """A square map resized up to ``size`` by nearest texel (each output texel takes the one it lies in)."""
     if size % image.shape[0] == 0:  # the usual case, a power-of-two factor: whole rows and columns repeated
         f = size // image.shape[0]
+        if image.dtype in _NEAREST_CV_TYPES:  # OpenCV's nearest resize by a whole factor repeats them the same way
+            src = image.view(np.uint8) if image.dtype == bool else image
+            out = cv2.resize(src, (size, size), interpolation=cv2.INTER_NEAREST)
+            return out.view(bool) if image.dtype == bool else out
         return np.repeat(np.repeat(image, f, axis=0), f, axis=1)
     idx = (np.arange(size) * image.shape[0]) // size
     return image[idx][:, idx]

@@ -40,7 +40,7 @@ def pull_push(colour: np.ndarray, known: np.ndarray, *, zero_outside: bool = Fal
         raise HumanModelError(f"pull_push: known mask {kn.shape} differs from the colours {col.shape[:2]}")
     C = col.shape[2]
     w = kn.astype(np.float32)
-    c = col if zero_outside else np.where(kn[..., None], col, np.float32(0))
+    c = col if zero_outside else masked_copy(col, kn, np.zeros_like(col))
     if not kn.any():
         return np.zeros_like(col)
     levels = []
@@ -57,12 +57,36 @@ def pull_push(colour: np.ndarray, known: np.ndarray, *, zero_outside: bool = Fal
         up = cv2.resize(est, (c.shape[1], c.shape[0]), interpolation=cv2.INTER_LINEAR).reshape(c.shape)
         # Coverage w is an area average of 0/1, so within [0, 1]: the level's own mean colour weighted
         # by w is its premultiplied colour c, and the rest (1 - w) comes from the coarser estimate.
-        up *= (1.0 - w)[..., None]
-        up += c
-        est = up
+        # (OpenCV's per-channel arithmetic: the same float32 products and sums as NumPy's, a few times faster.)
+        rest = 1.0 - w
+        up = cv2.multiply(up, cv2.merge([rest] * C) if C > 1 else rest[..., None], dst=up).reshape(c.shape)
+        est = cv2.add(up, c, dst=up).reshape(c.shape)
     out = cv2.resize(est, (col.shape[1], col.shape[0]), interpolation=cv2.INTER_LINEAR).reshape(col.shape)
-    np.copyto(out, col, where=kn[..., None])
-    return out
+    return masked_copy(col, kn, out)
+
+
+def masked_copy(src: np.ndarray, mask: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """``dst`` with ``src`` copied into it where ``mask`` (``np.copyto(dst, src, where=mask[..., None])``).
+
+    Parameters
+    ----------
+    src, dst : (H, W, C) float32
+        ``dst`` may be a view into a larger image (rows and columns sliced); it is written in place.
+    mask : (H, W) bool
+
+    Returns
+    -------
+    (H, W, C) float32
+        ``dst``.
+    """
+    m = np.ascontiguousarray(mask).view(np.uint8)
+    if src.shape[2] > 4:  # beyond what OpenCV's masked copy takes
+        np.copyto(dst, src, where=mask[..., None])
+        return dst
+    written = cv2.copyTo(src, m, dst)
+    if written is not dst:  # OpenCV could not write into the view itself
+        dst[...] = written.reshape(dst.shape)
+    return dst
 
 
 
@@ -84,9 +108,9 @@ def fill_islands(layout: UVLayout, rgb: np.ndarray, known: np.ndarray) -> np.nda
         todo = region & ~sub_known
         if not sub_known.any() or not todo.any():
             continue
-        local = np.where(sub_known[..., None], out[y:y + h, x:x + w], np.float32(0))
+        local = masked_copy(out[y:y + h, x:x + w], sub_known, np.zeros((h, w, out.shape[2]), np.float32))
         filled = pull_push(local, sub_known, zero_outside=True)
-        np.copyto(out[y:y + h, x:x + w], filled, where=todo[..., None])
+        masked_copy(filled, todo, out[y:y + h, x:x + w])
         done[y:y + h, x:x + w] |= todo
     if done.all():
         return out
