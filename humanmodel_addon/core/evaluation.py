@@ -249,14 +249,13 @@ def model_coverage(vertices_camera, triangles, intrinsics, *, supersample: int =
     -------
     (H, W) float64 in [0, 1]
     """
-    from .raster import rasterize
+    from .raster import coverage
 
     v = np.asarray(vertices_camera, np.float64)
     uv = v @ intrinsics.matrix().T
     xy = uv[:, :2] / uv[:, 2:3]
-    raster = rasterize(xy, v[:, 2], triangles, width=intrinsics.width, height=intrinsics.height,
-                       supersample=supersample)
-    return raster.coverage()
+    return coverage(xy, v[:, 2], triangles, width=intrinsics.width, height=intrinsics.height,
+                    supersample=supersample)
 
 
 def model_contour_diff(coverage, real_contour, *, exclude=None) -> dict:

@@ -183,58 +183,15 @@ def rasterize(vertices_px_xy: np.ndarray, depth: np.ndarray, triangles: np.ndarr
     -------
     Raster
     """
-    xy = np.asarray(vertices_px_xy, np.float64)
-    z = np.asarray(depth, np.float64)
     tris = np.asarray(triangles, np.int64).reshape(-1, 3)
-    if xy.ndim != 2 or xy.shape[1] != 2:
-        raise HumanModelError(f"rasterize: expected (V, 2) vertex pixels, got {xy.shape}")
-    if z.shape != (len(xy),):
-        raise HumanModelError(f"rasterize: expected {len(xy)} depths, got {z.shape}")
-    if len(tris) and (tris.min() < 0 or tris.max() >= len(xy)):
-        raise HumanModelError(f"rasterize: triangle indices must lie in [0, {len(xy)}), got "
-                              f"[{int(tris.min())}, {int(tris.max())}]")
+    W, H = _check(vertices_px_xy, depth, tris, width, height, supersample)
     s = int(supersample)
-    if s < 1 or width < 1 or height < 1:
-        raise HumanModelError(f"rasterize: need width, height, supersample >= 1, got {width}, {height}, {s}")
-    W, H = int(width) * s, int(height) * s
-
-    # Sample (i, j) sits at pixel coordinate (i + 0.5) / s - 0.5: in sample units u = s x + (s - 1) / 2.
-    uv = xy * s + (s - 1) / 2.0
-    p = uv[tris]  # (T, 3, 2)
-    zt = z[tris]
-    ok = np.all(np.isfinite(p), axis=(1, 2)) & np.all(np.isfinite(zt) & (zt > 0), axis=1)
-    area2 = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
-             - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
-    ok &= area2 != 0
-    lo = np.ceil(np.where(ok[:, None], p.min(axis=1), 0)).astype(np.int64)
-    hi = np.floor(np.where(ok[:, None], p.max(axis=1), 0)).astype(np.int64)
-    lo = np.maximum(lo, 0)
-    hi = np.minimum(hi, [W - 1, H - 1])
-    ok &= np.all(hi >= lo, axis=1)
-    extent = hi - lo + 1  # (T, 2) samples in x and y
-
     frag_sample, frag_depth, frag_tri, frag_bary = [], [], [], []
-    idx_all = np.flatnonzero(ok)
-    if len(idx_all):
-        # Buckets by the box's width and height rounded up to powers of two.
-        bx = np.ceil(np.log2(extent[idx_all, 0])).astype(np.int64)
-        by = np.ceil(np.log2(extent[idx_all, 1])).astype(np.int64)
-        key = bx * 64 + by
-        for kb in np.unique(key):
-            kx, ky = 1 << int(kb // 64), 1 << int(kb % 64)
-            members = idx_all[key == kb]
-            oy, ox = np.divmod(np.arange(kx * ky), kx)
-            per_batch = max(1, _BATCH_TESTS // (kx * ky))
-            for start in range(0, len(members), per_batch):
-                t = members[start:start + per_batch]
-                out = _fragments(p[t], zt[t], area2[t], lo[t], hi[t], ox, oy, perspective)
-                if out is None:
-                    continue
-                sx, sy, fz, which, bary = out
-                frag_sample.append(sy * W + sx)
-                frag_depth.append(fz)
-                frag_tri.append(t[which])
-                frag_bary.append(bary)
+    for t, (sx, sy, fz, which, bary) in _batches(vertices_px_xy, depth, tris, W, H, s, perspective):
+        frag_sample.append(sy * W + sx)
+        frag_depth.append(fz)
+        frag_tri.append(t[which])
+        frag_bary.append(bary)
 
     depth_buf = np.full(H * W, np.inf)
     tri_buf = np.full(H * W, -1, np.int32)
@@ -254,6 +211,88 @@ def rasterize(vertices_px_xy: np.ndarray, depth: np.ndarray, triangles: np.ndarr
     return Raster(depth=depth_buf.reshape(H, W), triangle=tri_buf.reshape(H, W),
                   barycentric=bary_buf.reshape(H, W, 3), triangles=tris, supersample=s,
                   width=int(width), height=int(height))
+
+
+def coverage(vertices_px_xy: np.ndarray, depth: np.ndarray, triangles: np.ndarray, *, width: int, height: int,
+             supersample: int = 1) -> np.ndarray:
+    """``rasterize(...).coverage()`` without the z-buffer: the fraction of each pixel's samples some triangle covers.
+
+    The same inside tests as :func:`rasterize` (so the same samples are covered), without depths,
+    barycentrics or the per-sample depth sort, which a coverage matte does not need.
+
+    Parameters
+    ----------
+    vertices_px_xy, depth, triangles, width, height, supersample
+        As for :func:`rasterize` (``depth`` only decides which triangles are drawn).
+
+    Returns
+    -------
+    (H, W) float64 in [0, 1]
+    """
+    tris = np.asarray(triangles, np.int64).reshape(-1, 3)
+    W, H = _check(vertices_px_xy, depth, tris, width, height, supersample)
+    s = int(supersample)
+    covered = np.zeros(H * W, bool)
+    for _, (sx, sy) in _batches(vertices_px_xy, depth, tris, W, H, s, None):
+        covered[sy * W + sx] = True
+    return covered.reshape(int(height), s, int(width), s).mean(axis=(1, 3))
+
+
+def _check(vertices_px_xy, depth, tris, width, height, supersample) -> tuple[int, int]:
+    """Validate :func:`rasterize`'s arguments; the sample grid's size ``(sW, sH)``."""
+    xy = np.asarray(vertices_px_xy)
+    z = np.asarray(depth)
+    if xy.ndim != 2 or xy.shape[1] != 2:
+        raise HumanModelError(f"rasterize: expected (V, 2) vertex pixels, got {xy.shape}")
+    if z.shape != (len(xy),):
+        raise HumanModelError(f"rasterize: expected {len(xy)} depths, got {z.shape}")
+    if len(tris) and (tris.min() < 0 or tris.max() >= len(xy)):
+        raise HumanModelError(f"rasterize: triangle indices must lie in [0, {len(xy)}), got "
+                              f"[{int(tris.min())}, {int(tris.max())}]")
+    s = int(supersample)
+    if s < 1 or width < 1 or height < 1:
+        raise HumanModelError(f"rasterize: need width, height, supersample >= 1, got {width}, {height}, {s}")
+    return int(width) * s, int(height) * s
+
+
+def _batches(vertices_px_xy, depth, tris, W: int, H: int, s: int, perspective):
+    """The covered fragments, batch by batch: ``(triangle indices t, _fragments(...))`` (see the module docstring).
+
+    ``perspective=None`` yields only the covered samples ``(sx, sy)`` of each batch.
+    """
+    xy = np.asarray(vertices_px_xy, np.float64)
+    z = np.asarray(depth, np.float64)
+    # Sample (i, j) sits at pixel coordinate (i + 0.5) / s - 0.5: in sample units u = s x + (s - 1) / 2.
+    uv = xy * s + (s - 1) / 2.0
+    p = uv[tris]  # (T, 3, 2)
+    zt = z[tris]
+    ok = np.all(np.isfinite(p), axis=(1, 2)) & np.all(np.isfinite(zt) & (zt > 0), axis=1)
+    area2 = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+             - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
+    ok &= area2 != 0
+    lo = np.ceil(np.where(ok[:, None], p.min(axis=1), 0)).astype(np.int64)
+    hi = np.floor(np.where(ok[:, None], p.max(axis=1), 0)).astype(np.int64)
+    lo = np.maximum(lo, 0)
+    hi = np.minimum(hi, [W - 1, H - 1])
+    ok &= np.all(hi >= lo, axis=1)
+    extent = hi - lo + 1  # (T, 2) samples in x and y
+    idx_all = np.flatnonzero(ok)
+    if not len(idx_all):
+        return
+    # Buckets by the box's width and height rounded up to powers of two.
+    bx = np.ceil(np.log2(extent[idx_all, 0])).astype(np.int64)
+    by = np.ceil(np.log2(extent[idx_all, 1])).astype(np.int64)
+    key = bx * 64 + by
+    for kb in np.unique(key):
+        kx, ky = 1 << int(kb // 64), 1 << int(kb % 64)
+        members = idx_all[key == kb]
+        oy, ox = np.divmod(np.arange(kx * ky), kx)
+        per_batch = max(1, _BATCH_TESTS // (kx * ky))
+        for start in range(0, len(members), per_batch):
+            t = members[start:start + per_batch]
+            out = _fragments(p[t], zt[t], area2[t], lo[t], hi[t], ox, oy, perspective)
+            if out is not None:
+                yield t, out
 
 
 def _fragments(p, zt, area2, lo, hi, ox, oy, perspective):
@@ -276,6 +315,8 @@ def _fragments(p, zt, area2, lo, hi, ox, oy, perspective):
     if not valid.any():
         return None
     tri_i, samp_i = np.nonzero(valid)
+    if perspective is None:  # coverage only
+        return sx[tri_i, samp_i], sy[tri_i, samp_i]
     bary = np.stack([w[0][tri_i, samp_i], w[1][tri_i, samp_i], w[2][tri_i, samp_i]], axis=1)
     bary /= np.abs(area2)[tri_i, None]
     z = zt[tri_i]

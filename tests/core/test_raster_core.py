@@ -104,3 +104,18 @@ def test_raster_downsample_and_large_triangle():
     r = rasterize(xy, np.ones(3), [[0, 1, 2]], width=64, height=48, supersample=3)
     assert r.coverage().shape == (48, 64)
     assert r.coverage().min() == 1.0
+
+
+def test_raster_coverage_only_path_equals_the_z_buffer_coverage():
+    # The coverage matte without the z-buffer covers exactly the samples rasterize covers (overlaps included).
+    from humanmodel_addon.core.raster import coverage
+
+    rng = np.random.default_rng(11)
+    xy = rng.uniform(-5, 45, (60, 2))
+    z = rng.uniform(0.5, 2.0, 60)
+    z[3] = -1.0  # triangles through a vertex behind the camera are skipped by both
+    tris = rng.integers(0, 60, (40, 3))
+    for s in (1, 3):
+        ref = rasterize(xy, z, tris, width=40, height=30, supersample=s).coverage()
+        got = coverage(xy, z, tris, width=40, height=30, supersample=s)
+        assert got.shape == (30, 40) and np.array_equal(got, ref)
