@@ -25,7 +25,9 @@ origin top-left, y down. Depth in metres in the outputs.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
+import threading
 from typing import Optional
 
 import cv2
@@ -67,6 +69,13 @@ class RoughMask:
     shift_right: float
 
 
+#: The last mapping made from a calibration, with its inputs (depth image, calibration, fallback depth):
+#: the pose stage's view check and the silhouette's rough mask map the same capture at the same depth,
+#: so the second asks for the first one's result (a few tens of milliseconds each).
+_LAST_MAPPING: list = []
+_MAPPING_LOCK = threading.Lock()
+
+
 def map_depth_to_color(capture: Capture, *, fallback_depth: Optional[float] = None) -> tuple[np.ndarray, np.ndarray]:
     """Color-image coordinates of every depth pixel.
 
@@ -88,6 +97,8 @@ def map_depth_to_color(capture: Capture, *, fallback_depth: Optional[float] = No
     z : (h, w) float64
         Depth of each depth pixel in the color camera frame, metres (NaN where
         unmapped). With a per-pixel map the depth camera's z is used.
+        Both are read only (a calibrated mapping is kept for the next call on
+        the same depth image, calibration and fallback depth).
     """
     depth_m = capture.depth.astype(np.float64) / 1000.0
     valid = capture.depth > 0
@@ -103,6 +114,11 @@ def map_depth_to_color(capture: Capture, *, fallback_depth: Optional[float] = No
     if cal is None:
         raise HumanModelError("capture has neither a calibration nor a depth_to_color map; "
                               "the body mask cannot be mapped into the color image")
+    with _MAPPING_LOCK:
+        last = _LAST_MAPPING[0] if _LAST_MAPPING else None
+    if (last is not None and last[2] == fallback_depth and last[1] == cal
+            and np.array_equal(last[0], capture.depth)):
+        return last[3], last[4]
     mapped = valid if fallback_depth is None else np.ones_like(valid)
     depth_m = np.where(valid, depth_m, fallback_depth if fallback_depth is not None else np.nan)
     vs, us = np.nonzero(mapped)
@@ -115,6 +131,10 @@ def map_depth_to_color(capture: Capture, *, fallback_depth: Optional[float] = No
     xy[vs[in_front], us[in_front]] = project_points(pts_c[in_front], cal.color.matrix(), cal.color.distortion)
     z[vs[in_front], us[in_front]] = pts_c[in_front, 2]
     z[~valid] = np.nan
+    xy.flags.writeable = False  # shared with the next call on the same capture: read only
+    z.flags.writeable = False
+    with _MAPPING_LOCK:
+        _LAST_MAPPING[:] = [(capture.depth.copy(), copy.deepcopy(cal), fallback_depth, xy, z)]
     return xy, z
 
 
