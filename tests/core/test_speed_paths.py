@@ -61,3 +61,45 @@ def test_speed_pull_push_single_channel_matches_three_identical_channels():
     for k in range(3):
         np.testing.assert_allclose(three[..., k], one[..., 0], rtol=1e-6)
     np.testing.assert_array_equal(one[known], grey[known])
+
+
+def _meshes():
+    import importlib.util
+    import pathlib
+
+    spec = importlib.util.spec_from_file_location(
+        "mv_meshes_speed", pathlib.Path(__file__).with_name("test_mean_value_meshes.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_speed_decode_split_cache_and_carried_gradient_change_nothing():
+    from humanmodel_addon.core import mean_value as mv
+    from humanmodel_addon.core.mean_value import decoding
+
+    V, c, f = _meshes().quad_sphere(5)
+    rng = np.random.default_rng(2)
+    anchors = np.unique(np.concatenate([np.nonzero(V[:, 0] > 0.7 * V[:, 0].max())[0],
+                                        rng.choice(len(V), 12, replace=False)]))
+    enc = mv.encode(V, c, f, anchors)
+    A = V[anchors] * np.array([1.2, 0.9, 1.05])
+    params = mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=8, refactor_steps=2,
+                                secant_memory=4)
+    decoding._SPLITS.clear()
+    first = mv.decode(enc, A, params=params)
+    again = mv.decode(enc, A, params=params)          # the split comes from the cache
+    assert np.array_equal(first.vertices, again.vertices) and first.g == again.g
+    free = np.ones(len(V), bool)
+    free[anchors] = False
+    X = first.vertices + 0.01 * rng.normal(size=V.shape) * free[:, None]
+    one = decoding.Objective(enc.full_rings(), free).restricted(X)
+    two = decoding.Objective(enc.full_rings(), free).restricted(first.vertices)
+    assert one.rs is two.rs and one.constant == two.constant   # the anchors' own rings did not move
+    # a line search that brings the gradient back gives the same step and the gradient at it
+    step = 0.01 * rng.normal(size=(int(free.sum()), 3))
+    got: list = []
+    X1, g1, a1 = decoding.line_search(one, X, step, one.value(X) + 1.0, halvings=3, gradient=got)
+    X2, g2, a2 = decoding.line_search(one, X, step, one.value(X) + 1.0, halvings=3)
+    assert np.array_equal(X1, X2) and g1 == g2 and a1 == a2 == 1.0
+    assert len(got) == 1 and np.array_equal(got[0], one.gradient(X1)[1])

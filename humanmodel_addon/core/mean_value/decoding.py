@@ -5,6 +5,8 @@ Python loops run over solver iterations, hierarchy rounds and colour classes.
 """
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -95,13 +97,18 @@ class Objective:
         13.4k vertices anchored) this leaves a third of the rings, so every
         evaluation and linearisation costs a third.
         """
-        seg = self.layout[0]
-        live = self.free[self.rs.owners].copy()
-        np.logical_or.at(live, seg, self.free[self.rs.ring])
-        if live.all():
+        parts = _split_cached(self)
+        if parts is None:
             return self
-        dead = Objective(self.rs.subset(np.nonzero(~live)[0]), self.free, constant=self.constant)
-        return Objective(self.rs.subset(np.nonzero(live)[0]), self.free, constant=dead.value(X))
+        live, dead = parts
+        return live.with_constant(dead.with_constant(self.constant).value(X))
+
+    def with_constant(self, constant: float) -> "Objective":
+        """The same objective (sharing its arrays and Jacobian pattern) with another :attr:`constant`."""
+        other = object.__new__(Objective)
+        other.__dict__.update(self.__dict__)
+        other.constant = float(constant)
+        return other
 
     def linearise(self, X: np.ndarray):
         """Residual and the sparse Jacobian dr/dV' = (I' - dF)[:, free] (eq. 3.23)."""
@@ -113,18 +120,59 @@ class Objective:
         return X[rs.owners] - F, J
 
 
-def line_search(obj: Objective, X, step, g0, *, halvings: int):
+#: The last split of an objective into the rings an unknown touches and the rest (see :func:`_split_cached`).
+_SPLITS: list = []
+_SPLITS_LOCK = threading.Lock()
+
+
+def _split_cached(obj: Objective):
+    """``(live, dead)`` objectives of :meth:`Objective.restricted` (constants 0), or None when all rings are live.
+
+    The split depends only on the encoding and which vertices are free, the same for every decode of
+    one template: the last one is kept (with the arrays it was made from, compared by identity, and
+    copies of the owners and the free mask, compared by value).
+    """
+    rs = obj.rs
+    with _SPLITS_LOCK:
+        for key, parts in _SPLITS:
+            if (key[0] is rs.ptr and key[1] is rs.ring and key[2] is rs.w and key[3] is rs.b
+                    and np.array_equal(key[4], rs.owners) and np.array_equal(key[5], obj.free)):
+                return parts
+    seg = obj.layout[0]
+    live = obj.free[rs.owners].copy()
+    np.logical_or.at(live, seg, obj.free[rs.ring])
+    if live.all():
+        parts = None
+    else:
+        parts = (Objective(rs.subset(np.nonzero(live)[0]), obj.free),
+                 Objective(rs.subset(np.nonzero(~live)[0]), obj.free))
+        parts[0]._csr_pattern()
+    with _SPLITS_LOCK:
+        _SPLITS[:] = [((rs.ptr, rs.ring, rs.w, rs.b, rs.owners.copy(), obj.free.copy()), parts)]
+    return parts
+
+
+def line_search(obj: Objective, X, step, g0, *, halvings: int, gradient: list | None = None):
     """Bisection line search on alpha in {1, 1/2, ...}; returns (X, G, alpha), alpha 0 if none helps.
 
     Accepts the first alpha that lowers G (``halvings`` halvings at most), so an
-    accepted step never raises G.
+    accepted step never raises G. With a list ``gradient``, the full step is
+    evaluated with :meth:`Objective.gradient` (the same G) and, when it is
+    accepted, its gradient is appended: the next step needs it, and one
+    evaluation of the rings then serves both.
     """
     for k in range(halvings + 1):
         alpha = 0.5 ** k
         Xt = X.copy()
         Xt[obj.free_idx] += alpha * step
-        gt = obj.value(Xt)
+        if gradient is not None and k == 0:
+            r, grad = obj.gradient(Xt)
+            gt = obj.constant + 0.5 * float(np.einsum("ij,ij->", r, r))   # = obj.value(Xt)
+        else:
+            gt, grad = obj.value(Xt), None
         if gt < g0:
+            if grad is not None:
+                gradient.append(grad)
             return Xt, gt, alpha
     return X, g0, 0.0
 
@@ -161,6 +209,7 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
     lu = None
     pairs: list = []                    # (s, y, 1 / y.s), oldest first
     prev = None                         # (X[free] before the last step, gradient there)
+    carried: list = []                  # the gradient at X when the line search made it
     for it in range(iterations):
         if g <= tol:
             break
@@ -168,6 +217,8 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
         if refactor or not direct:
             r, J = obj.linearise(X)
             grad = J.T @ r.ravel()
+        elif carried:
+            grad = carried.pop()
         else:
             r, grad = obj.gradient(X)       # chord and secant steps need no new J
         if direct and secant_memory > 0 and prev is not None:
@@ -192,7 +243,11 @@ def gauss_newton(obj: Objective, X, *, iterations: int, cg_iterations: int, cg_t
                 diag = H.diagonal()
                 M = sp.diags(1.0 / np.where(diag > 0, diag, 1.0))
                 delta, _ = spla.cg(H, -grad, rtol=cg_tol, maxiter=cg_iterations, M=M)
-            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings)
+            # the next step reuses the factors (no new J): its gradient comes with the line search's G
+            wants = direct and reuse_factorisation and it + 1 >= refactor_steps and it + 1 < iterations
+            carried.clear()
+            X_new, g_new, alpha = line_search(obj, X, delta.reshape(-1, 3), g, halvings=halvings,
+                                              gradient=carried if wants else None)
             if alpha > 0.0 or not pairs:
                 break
             pairs = []
