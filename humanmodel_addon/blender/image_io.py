@@ -48,6 +48,8 @@ def image_from_array(name: str, image, *, pack: bool = False, non_color: bool = 
     An existing image called ``name`` of the same size is overwritten in
     place (so an open Image Editor keeps showing it); otherwise it is replaced.
     """
+    if pack and not replace and _packs_as_png(image):
+        return _packed_png_image(name, np.asarray(image), non_color=non_color)
     pixels = image if isinstance(image, BlenderPixels) else BlenderPixels(image)
     h, w = pixels.height, pixels.width
     img = bpy.data.images.get(name) if replace else None
@@ -62,6 +64,35 @@ def image_from_array(name: str, image, *, pack: bool = False, non_color: bool = 
     img.update()
     if pack:
         img.pack()
+    return img
+
+
+def _packs_as_png(image) -> bool:
+    """An 8-bit RGB or RGBA core image: packed as the PNG :func:`image_from_array` would get from Blender."""
+    return (not isinstance(image, BlenderPixels) and isinstance(image, np.ndarray) and image.dtype == np.uint8
+            and image.ndim == 3 and image.shape[2] in (3, 4) and image.shape[0] > 0 and image.shape[1] > 0)
+
+
+def _packed_png_image(name: str, image: np.ndarray, *, non_color: bool) -> bpy.types.Image:
+    """A new packed image holding the 8-bit ``image`` (row 0 = top), made from a PNG of it.
+
+    What ``pack()`` of a generated image gives (a packed PNG, source 'FILE', the same 8-bit pixels), without
+    the float pixel buffer and Blender's own PNG encoding: OpenCV encodes the PNG several times faster, and
+    Blender decodes it only when the pixels are first needed. The glTF exporter takes the packed PNG as it is.
+    """
+    import cv2
+
+    h, w = image.shape[:2]
+    code = cv2.COLOR_RGB2BGR if image.shape[2] == 3 else cv2.COLOR_RGBA2BGRA
+    ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), code))
+    if not ok:
+        raise RuntimeError(f"could not encode the image {name!r} as PNG")
+    data = png.tobytes()
+    img = bpy.data.images.new(name, width=w, height=h, alpha=True)
+    img.pack(data=data, data_len=len(data))
+    img.source = "FILE"  # as after pack(): the pixels are the packed file's
+    if non_color:
+        img.colorspace_settings.name = "Non-Color"
     return img
 
 

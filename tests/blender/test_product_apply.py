@@ -221,6 +221,20 @@ def test_image_io_flips_rows_once(scene):
     assert px[-1, :, :3].min() == 1.0 and px[0, :, :3].max() == 0.0  # Blender's last row is the top
 
 
+def test_image_io_packed_image_is_the_generated_one_packed(scene):
+    # A packed 8-bit image is made from an OpenCV PNG: the same pixels and state as pack() of the float buffer.
+    rng = np.random.default_rng(6)
+    for channels in (3, 4):
+        img = rng.integers(0, 256, (9, 7, channels), dtype=np.uint8)
+        fast = image_io.image_from_array("packed fast", img, pack=True, replace=False)
+        plain = image_io.image_from_array("packed plain", image_io.BlenderPixels(img), pack=True, replace=False)
+        assert fast.packed_file is not None and fast.source == plain.source == "FILE" and not fast.is_dirty
+        assert tuple(fast.size) == (7, 9) and fast.packed_file.data[:4] == b"\x89PNG"
+        np.testing.assert_array_equal(image_io.array_from_image(fast), image_io.array_from_image(plain))
+        bpy.data.images.remove(fast)
+        bpy.data.images.remove(plain)
+
+
 def test_apply_with_baked_texture(template_objects):
     scene = bpy.context.scene
     st = _build(scene)
