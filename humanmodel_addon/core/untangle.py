@@ -23,6 +23,7 @@ triangles. Coordinates are whatever the caller uses (template space, metres).
 from __future__ import annotations
 
 import dataclasses
+import threading
 
 import numpy as np
 import scipy.sparse as sp
@@ -198,6 +199,38 @@ def _mapped_parts(rest: np.ndarray, deformed: np.ndarray, parts: np.ndarray, adj
     return out
 
 
+#: The last rest mesh's operators (:func:`_rest_operators`) with copies of the arrays they were made from.
+_OPERATORS: list = []
+_OPERATORS_LOCK = threading.Lock()
+
+
+def _rest_operators(rest: np.ndarray, triangles: np.ndarray, n_vertices: int):
+    """The rest mesh's measure, adjacency and weighted Laplacian, (V, V) CSR; the last ones are kept.
+
+    They depend only on the rest mesh (the template, the same for every capture), so a pipeline run
+    reuses them when the rest vertices and triangles equal the last call's.
+    """
+    with _OPERATORS_LOCK:
+        for key, ops in _OPERATORS:
+            if key[2] == n_vertices and np.array_equal(key[0], rest) and np.array_equal(key[1], triangles):
+                return ops
+    rest, triangles = rest.copy(), triangles.copy()  # kept: the operators hold these, never the caller's
+    edges = unique_edges(triangles)
+    measure = _Measure(rest, triangles, edges)
+    a = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n_vertices, n_vertices))
+    adjacency = (a + a.T).tocsr()
+    # weights 1 / rest length: the interpolation is smooth in space, not only along the graph, so on an irregular
+    # mesh (a voxel remesh's 0.05-mm edges beside 15-mm ones) the ends of a short edge move together
+    w = 1.0 / np.maximum(measure.l0, 1e-6 * np.median(measure.l0))
+    wa = sp.coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(n_vertices, n_vertices))
+    wa = (wa + wa.T).tocsr()
+    laplacian = (sp.diags(np.asarray(wa.sum(axis=1)).ravel()) - wa).tocsr()  # weighted graph Laplacian
+    ops = (measure, adjacency, laplacian)
+    with _OPERATORS_LOCK:
+        _OPERATORS[:] = [((rest, triangles, n_vertices), ops)]
+    return ops
+
+
 def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
              params: UntangleParams = UntangleParams()) -> Untangled:
     """Smooth the displacement around the faces turned inside out and the stretched edges.
@@ -218,18 +251,9 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
     """
     rest = np.asarray(rest, np.float64)
     v = np.array(deformed, np.float64)
-    edges = unique_edges(triangles)
-    measure = _Measure(rest, triangles, edges)
+    measure, adjacency, laplacian = _rest_operators(rest, np.asarray(triangles, np.int64), len(v))
     flipped, ratio = measure(v)
     before = (float(np.nanmax(ratio)), int(flipped.sum()))
-    a = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(len(v), len(v)))
-    adjacency = (a + a.T).tocsr()
-    # weights 1 / rest length: the interpolation is smooth in space, not only along the graph, so on an irregular
-    # mesh (a voxel remesh's 0.05-mm edges beside 15-mm ones) the ends of a short edge move together
-    w = 1.0 / np.maximum(measure.l0, 1e-6 * np.median(measure.l0))
-    wa = sp.coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(len(v), len(v)))
-    wa = (wa + wa.T).tocsr()
-    laplacian = (sp.diags(np.asarray(wa.sum(axis=1)).ravel()) - wa).tocsr()  # weighted graph Laplacian
     bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
     patch = np.zeros(len(v), bool)
     mapped = np.zeros(len(v), bool)  # loose parts put wholly by one affine map
