@@ -80,14 +80,10 @@ def _packed_png_image(name: str, image: np.ndarray, *, non_color: bool) -> bpy.t
     the float pixel buffer and Blender's own PNG encoding: OpenCV encodes the PNG several times faster, and
     Blender decodes it only when the pixels are first needed. The glTF exporter takes the packed PNG as it is.
     """
-    import cv2
+    from ..core.stage_images import png_bytes
 
     h, w = image.shape[:2]
-    code = cv2.COLOR_RGB2BGR if image.shape[2] == 3 else cv2.COLOR_RGBA2BGRA
-    ok, png = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), code))
-    if not ok:
-        raise RuntimeError(f"could not encode the image {name!r} as PNG")
-    data = png.tobytes()
+    data = png_bytes(image)
     img = bpy.data.images.new(name, width=w, height=h, alpha=True)
     img.pack(data=data, data_len=len(data))
     img.source = "FILE"  # as after pack(): the pixels are the packed file's

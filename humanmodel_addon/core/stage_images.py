@@ -18,6 +18,24 @@ PATH_COLOURS = ((230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200),
                 (245, 130, 48), (145, 30, 180), (70, 240, 240), (240, 50, 230))
 
 
+def png_bytes(image: np.ndarray) -> bytes:
+    """An RGB or RGBA uint8 image (row 0 = top) as the bytes of a PNG file (OpenCV's default compression).
+
+    Raises
+    ------
+    HumanModelError
+        The image could not be encoded.
+    """
+    from .errors import HumanModelError
+
+    a = np.ascontiguousarray(image)
+    code = cv2.COLOR_RGBA2BGRA if a.ndim == 3 and a.shape[2] == 4 else cv2.COLOR_RGB2BGR
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(a, code))
+    if not ok:
+        raise HumanModelError("could not encode a PNG image")
+    return buf.tobytes()
+
+
 def _dim(color: np.ndarray) -> np.ndarray:
     return (np.asarray(color, np.float32) * 0.45).astype(np.uint8)
 

@@ -272,26 +272,16 @@ def expected_files(formats) -> list:
             "report.html"]
 
 
-def _png(rgb) -> bytes:
-    import cv2
-    import numpy as np
-
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise HumanModelError("could not encode a PNG image")
-    return buf.tobytes()
-
-
 def _write_images(staging: pathlib.Path, result, capture) -> dict:
     """Stage images and ``texture.png`` (the atlas, or the capture's color without a texture stage)."""
     from humanmodel_addon.core import stage_images
 
     images = {}
     for key, img in stage_images.stage_images(result, capture).items():
-        outputs.write_new_file(staging / f"{key}.png", _png(img))
+        outputs.write_new_file(staging / f"{key}.png", stage_images.png_bytes(img))
         images[key] = f"{key}.png"
     tex = getattr(result.texture, "atlas", None) if result.texture is not None else None
-    outputs.write_new_file(staging / "texture.png", _png(tex if tex is not None else capture.color))
+    outputs.write_new_file(staging / "texture.png", stage_images.png_bytes(tex if tex is not None else capture.color))
     return images
 
 
