@@ -56,6 +56,12 @@ class PersonMaskParams:
     edge_margin_px : int
         A region within this many pixels of the image's top, left or right edge
         touches it (poles, door frames, walls; a person is fully in view).
+    sole_step_m : float
+        The feet's lowest ``floor_band_m`` lie in the floor's band and are cut
+        with it; they are put back column by column below the person's lowest
+        pixel, for as many rows as the band is tall there, while the depth
+        steps by less than this from the pixel above (the foot's front is
+        upright; 0 keeps the cut).
     """
 
     depth_range_m: tuple = (0.8, 4.0)
@@ -70,6 +76,7 @@ class PersonMaskParams:
     max_fill: float = 0.8
     max_above_floor_m: float = 0.3
     edge_margin_px: int = 2
+    sole_step_m: float = 0.03
 
 
 def _points(depth_m: np.ndarray, fx, fy, cx, cy) -> np.ndarray:
@@ -285,7 +292,7 @@ def estimate_body_mask(capture: Capture, *, params: PersonMaskParams = PersonMas
         No depth intrinsics, or no person-like region (the message lists what
         was found and why each is not a person).
     """
-    labels, regions, valid, _ = find_regions(capture, params=params)
+    labels, regions, valid, plane = find_regions(capture, params=params)
     best = choose_person(regions)
     if best is None:
         found = "; ".join(f"a region {r.depth_m:.1f} m away that {r.problem}" for r in regions[:4])
@@ -297,7 +304,45 @@ def estimate_body_mask(capture: Capture, *, params: PersonMaskParams = PersonMas
     # the jump-split pixels along the person's own edge go back to the person
     grown = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
     near = valid & grown & (np.abs(np.where(valid, z, 0) - best.depth_m) < 0.5)
-    return mask | near
+    mask = mask | near
+    if plane is not None and params.sole_step_m > 0:
+        mask = _restore_soles(mask, z, capture.calibration.depth.fy, params)
+    return mask
+
+
+def _restore_soles(mask: np.ndarray, z: np.ndarray, fy: float, params: PersonMaskParams) -> np.ndarray:
+    """The person's mask with the bottom of the feet the floor's band cut put back (see ``sole_step_m``).
+
+    Parameters
+    ----------
+    mask : (h, w) bool
+        The person, without the floor's band.
+    z : (h, w) float64
+        Depth, metres (0 = none).
+    fy : float
+        The depth camera's vertical focal length, pixels.
+    """
+    h, w = mask.shape
+    has = mask.any(axis=0)
+    lowest = np.where(has, h - 1 - np.argmax(mask[::-1], axis=0), -1)
+    ys, _ = np.nonzero(mask)
+    feet = has & (lowest >= ys.min() + 0.85 * (ys.max() - ys.min()))  # columns of the feet, not of the hands
+    out = mask.copy()
+    cols = np.nonzero(feet)[0]
+    for x in cols:
+        y = lowest[x]
+        prev = z[y, x]
+        if prev <= 0:
+            continue
+        for k in range(1, int(math.ceil(params.floor_band_m * fy / prev)) + 2):
+            if y + k >= h:
+                break
+            cur = z[y + k, x]
+            if cur <= 0 or abs(cur - prev) > params.sole_step_m:
+                break
+            out[y + k, x] = True
+            prev = cur
+    return out
 
 
 def with_estimated_body_mask(capture: Capture, *, params: PersonMaskParams = PersonMaskParams()) -> Capture:

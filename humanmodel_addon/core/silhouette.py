@@ -143,11 +143,20 @@ class SilhouetteParams:
     hand_grow_m, hand_grow_tolerance_m : float
         Within ``end_region_m`` of each hand joint, the rough mask grows by up
         to ``hand_grow_m`` (metres at the person) over pixels whose registered
-        depth lies within ``hand_grow_tolerance_m`` of the hand's own: the
-        body index loses fingers its depth still measures
-        (:func:`grow_along_depth`). 0 turns it off. On tuning seed 5 the
-        largest contour gap of two participants went 9.5 -> 3.5 and 9.5 ->
-        3.1 px, the others unchanged.
+        depth continues the hand's, stepping by at most
+        ``hand_grow_tolerance_m`` between neighbouring samples
+        (:func:`grow_along_depth`): the body index loses fingers its depth
+        still measures. 0 turns it off. Tuning seeds 3 and 5: largest contour
+        gap 27.8 -> 7.6 and 19.2 -> 13.9 px; on the sample capture the hands'
+        largest gap 11.8 -> 2.5 px.
+    hand_floor_core_px : int
+        Within the hands' disks the matte is also raised to 1 on the rough
+        mask eroded by this many pixels (instead of ``depth_core_px``) where the
+        depth separates it from the background: a finger is only a few pixels
+        wide, so the 2-pixel core of ``depth_floor`` loses it when the hand's
+        colours match the background's. 0 turns it off. Tuning seeds 3 and 5:
+        largest gap 7.6 -> 6.5 and 13.9 -> 9.4 px, mean Diff unchanged
+        (0.394 -> 0.390, 0.292 -> 0.290 px).
     """
 
     shift_r: float = 4.0
@@ -186,7 +195,8 @@ class SilhouetteParams:
     refine_eps: float = 1e-6
     refine_iterations: int = 60
     hand_grow_m: float = 0.05
-    hand_grow_tolerance_m: float = 0.1
+    hand_grow_tolerance_m: float = 0.05
+    hand_floor_core_px: int = 1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -333,7 +343,9 @@ END_PART_CHECKS = {
 }
 
 #: A part whose outline reaches less than this fraction of its expected length beyond its joint is reported.
-SHORT_PART_FRACTION = 0.5
+#: 0.4: the sample capture's whole left hand (its outline within 2.5 px of the true one) reaches 0.48 of the
+#: prediction (its wrist joint sits near the thumb); a hand cut at the wrist (tuning seed 3) reached 0.13.
+SHORT_PART_FRACTION = 0.4
 
 
 def short_part_warnings(mask: np.ndarray, joints_xy: dict, *, fraction: float = SHORT_PART_FRACTION) -> list:
@@ -413,33 +425,48 @@ def short_part_warnings(mask: np.ndarray, joints_xy: dict, *, fraction: float = 
 END_PART_BAND_JOINTS = ("HandLeft", "HandRight", "FootLeft", "FootRight")
 
 
-def _end_part_regions(capture: Capture, rough, params: SilhouetteParams):
-    """``(wide, wide_window)`` for :func:`.trimap.make_trimap`: disks around the hands and feet, or ``(None, 0)``."""
-    if params.end_band_m <= 0 or capture.calibration is None:
-        return None, 0
+def _joint_disks(capture: Capture, rough, names, radius_m: float) -> tuple[np.ndarray, float]:
+    """Disks of ``radius_m`` (at the person's depth) around the named projected joints, labelled 1, 2, ... in
+    the order of ``names``, and the pixels per metre there; ``(zeros, nan)`` without joints or calibration."""
+    region = np.zeros(rough.mask.shape, np.int32)
+    if capture.calibration is None or not rough.mask.any():
+        return region, math.nan
     joints_xy = _joints_in_color(capture, rough.shift_line)
-    fx = capture.calibration.color.fx
-    depth = float(np.nanmedian(rough.depth[rough.mask])) if rough.mask.any() else math.nan
+    depth = float(np.nanmedian(rough.depth[rough.mask]))
     if not joints_xy or not math.isfinite(depth) or depth <= 0:
-        return None, 0
-    px = fx / depth  # pixels per metre at the person
-    wide = np.zeros(rough.mask.shape, np.uint8)
-    for name in END_PART_BAND_JOINTS:
+        return region, math.nan
+    px = capture.calibration.color.fx / depth  # pixels per metre at the person
+    for label, name in enumerate(names, start=1):
         if name in joints_xy:
             x, y = joints_xy[name]
-            cv2.circle(wide, (int(round(x)), int(round(y))), int(round(params.end_region_m * px)), 1, -1)
+            cv2.circle(region, (int(round(x)), int(round(y))), int(round(radius_m * px)), label, -1)
+    return region, px
+
+
+def _end_part_regions(capture: Capture, rough, params: SilhouetteParams):
+    """``(wide, wide_window)`` for :func:`.trimap.make_trimap`: disks around the hands and feet, or ``(None, 0)``."""
+    if params.end_band_m <= 0:
+        return None, 0
+    region, px = _joint_disks(capture, rough, END_PART_BAND_JOINTS, params.end_region_m)
+    if not math.isfinite(px):
+        return None, 0
     half = int(round(params.end_band_m * px))
-    return wide.astype(bool), 2 * max(half, params.trimap_window // 2) + 1
+    return region > 0, 2 * max(half, params.trimap_window // 2) + 1
 
 
 def grow_along_depth(mask: np.ndarray, depth: np.ndarray, region: np.ndarray, *, tolerance_m: float,
-                     steps: int) -> np.ndarray:
+                     steps: int, behind_m: float = 0.3) -> np.ndarray:
     """The rough mask grown, inside ``region``, over pixels whose registered depth continues the person's.
 
     The sensor's body index loses thin parts (fingers) that its depth still
-    measures: a pixel next to the mask whose depth lies within ``tolerance_m``
-    of the median depth of the mask inside its ``region`` joins it, step by
-    step (a geodesic growth of at most ``steps`` pixels).
+    measures, often with single pixels of no data between the samples. Step
+    by step (at most ``steps``, each up to two pixels out), a pixel inside
+    ``region`` joins when its depth lies within ``tolerance_m`` of a grown
+    pixel at most two pixels from it (so a one-pixel hole does not stop the
+    growth). Only pixels less than ``behind_m`` behind the median depth of the
+    mask inside ``region`` grow or seed (the body index's edge also holds
+    samples of the wall behind). Holes without depth that the grown pixels
+    then enclose (3 x 3 closing) join too.
 
     Parameters
     ----------
@@ -447,48 +474,51 @@ def grow_along_depth(mask: np.ndarray, depth: np.ndarray, region: np.ndarray, *,
         The shifted rough mask (color space).
     depth : (H, W) float32
         Its registered depth, metres, NaN where none.
-    region : (H, W) int
-        0 outside; each positive label is one part (a hand) with its own depth.
+    region : (H, W) int or bool
+        Where the mask may grow (the hands), nonzero inside.
     tolerance_m : float
+        The largest depth step between neighbouring samples of one surface.
     steps : int
+    behind_m : float
 
     Returns
     -------
     (H, W) bool
     """
+    inside = np.asarray(region) != 0
+    if not (inside & mask).any():
+        return mask.copy()
+    ys, xs = np.nonzero(inside)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    d = depth[y0:y1, x0:x1]
+    own = d[mask[y0:y1, x0:x1] & inside[y0:y1, x0:x1]]
+    own = own[np.isfinite(own)]
+    if not len(own):
+        return mask.copy()
+    with np.errstate(invalid="ignore"):
+        near = np.isfinite(d) & (d < float(np.median(own)) + behind_m)
+    allowed = near & inside[y0:y1, x0:x1]
+    grown = mask[y0:y1, x0:x1] & near
+    h, w = grown.shape
+    r = 2
+    dp = np.pad(np.where(near, d, np.nan), r, constant_values=np.nan)
+    for _ in range(steps):
+        gp = np.pad(grown, r)
+        join = np.zeros_like(grown)
+        for dy in range(-r, r + 1):
+            for dx in range(-r, r + 1):
+                if dy or dx:
+                    g = gp[r + dy:r + dy + h, r + dx:r + dx + w]
+                    with np.errstate(invalid="ignore"):
+                        join |= g & (np.abs(dp[r + dy:r + dy + h, r + dx:r + dx + w] - d) <= tolerance_m)
+        join &= allowed & ~grown
+        if not join.any():
+            break
+        grown |= join
     out = mask.copy()
-    for label in np.unique(region[region > 0]):
-        inside = region == label
-        own = depth[inside & mask]
-        own = own[np.isfinite(own)]
-        if not len(own):
-            continue
-        with np.errstate(invalid="ignore"):
-            candidate = (inside & np.isfinite(depth) & (np.abs(depth - float(np.median(own))) <= tolerance_m)
-                         ).astype(np.uint8)
-        grown = (out & inside).astype(np.uint8)
-        for _ in range(steps):
-            nxt = cv2.dilate(grown, np.ones((3, 3), np.uint8)) & candidate | grown
-            if np.array_equal(nxt, grown):
-                break
-            grown = nxt
-        out |= grown.astype(bool)
-    return out
-
-
-def _hand_regions(capture: Capture, rough, params: SilhouetteParams) -> tuple[np.ndarray, float]:
-    """Disks of ``end_region_m`` around each projected hand joint (labels 1, 2) and the pixels per metre."""
-    joints_xy = _joints_in_color(capture, rough.shift_line)
-    region = np.zeros(rough.mask.shape, np.int32)
-    depth = float(np.nanmedian(rough.depth[rough.mask])) if rough.mask.any() else math.nan
-    if capture.calibration is None or not math.isfinite(depth) or depth <= 0:
-        return region, math.nan
-    px = capture.calibration.color.fx / depth
-    for label, name in enumerate(("HandLeft", "HandRight"), start=1):
-        if name in joints_xy:
-            x, y = joints_xy[name]
-            cv2.circle(region, (int(round(x)), int(round(y))), int(round(params.end_region_m * px)), label, -1)
-    return region, px
+    out[y0:y1, x0:x1] |= grown
+    closed = cv2.morphologyEx(out.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool)
+    return out | (closed & inside & ~np.isfinite(depth))
 
 
 def project_head(capture: Capture) -> tuple[Optional[np.ndarray], Optional[float]]:
@@ -592,12 +622,11 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     timings = {}
     t0 = time.perf_counter()
     rough = rough_silhouette(capture, params=params)
-    if params.hand_grow_m > 0:
-        region, px = _hand_regions(capture, rough, params)
-        if math.isfinite(px):
-            grown = grow_along_depth(rough.mask, rough.depth, region, tolerance_m=params.hand_grow_tolerance_m,
-                                     steps=max(1, int(round(params.hand_grow_m * px))))
-            rough = dataclasses.replace(rough, mask=grown)
+    region, px = _joint_disks(capture, rough, ("HandLeft", "HandRight"), params.end_region_m)
+    if params.hand_grow_m > 0 and math.isfinite(px):
+        grown = grow_along_depth(rough.mask, rough.depth, region, tolerance_m=params.hand_grow_tolerance_m,
+                                 steps=max(1, int(round(params.hand_grow_m * px / 2))), behind_m=params.depth_gap_m)
+        rough = dataclasses.replace(rough, mask=grown)
     t1 = time.perf_counter()
     wide, wide_window = _end_part_regions(capture, rough, params)
     trimap = make_trimap(rough.mask, window=params.trimap_window, wide=wide, wide_window=wide_window)
@@ -628,6 +657,10 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
         raised = alpha
         if params.depth_floor:
             raised = np.maximum(raised, certain.astype(np.float32))
+        if params.hand_floor_core_px > 0:
+            hand_core = depth_certain_person(rough.mask, rough.depth, core_px=params.hand_floor_core_px,
+                                             gap_m=params.depth_gap_m) & (region > 0)
+            raised = np.maximum(raised, hand_core.astype(np.float32))
         if lost:
             # the rough mask's part the matte left out, followed from each lost piece out to its tips
             # (a geodesic growth inside rough mask minus matte, so the rest of the outline keeps the matte's edge)

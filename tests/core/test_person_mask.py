@@ -112,3 +112,45 @@ def test_a_wrong_calibration_is_refused_about_the_capture(participant):
                                               r"check the calibration"):
         extract_silhouette(wrong)
     extract_silhouette(capture)  # the right calibration passes
+
+
+def test_the_feet_are_not_cut_at_the_floors_band(participant):
+    from humanmodel_addon.core.person_mask import PersonMaskParams
+
+    capture, _ = participant
+    body = capture.body_index
+    bare = dataclasses.replace(capture, body_index=None)
+    with_soles = estimate_body_mask(bare)
+    cut = estimate_body_mask(bare, params=PersonMaskParams(sole_step_m=0.0))
+    ys = np.nonzero(body)[0]
+    feet = np.zeros_like(body)
+    feet[ys.max() - int(0.08 * (ys.max() - ys.min())):] = True  # the lowest 8 % of the person
+    found = lambda m: (m & body & feet).sum() / (body & feet).sum()  # noqa: E731
+    assert found(with_soles) > found(cut) + 0.05
+    assert (with_soles & ~body & feet).sum() <= 0.1 * (body & feet).sum()  # not the floor around them
+    assert not (cut & ~with_soles).any()
+
+
+def test_with_a_skeleton_the_participant_wins_over_a_nearer_second_person(participant):
+    capture, _ = participant
+    body = capture.body_index
+    h, w = body.shape
+    ys, xs = np.nonzero(body)
+    # the participant's silhouette again, shifted beside them and half a metre nearer, feet on the floor's row
+    other = np.zeros_like(body)
+    dx = (xs.max() - xs.min()) + 10
+    ok = xs + dx < w - 3
+    other[ys[ok], xs[ok] + dx] = True
+    other &= ~body
+    if other.sum() < 0.5 * body.sum():
+        dx = -dx
+        other = np.zeros_like(body)
+        ok = xs + dx > 2
+        other[ys[ok], xs[ok] + dx] = True
+        other &= ~body
+    cluttered = _with(capture, other, _person_z(capture) - 0.5)
+    mask = estimate_body_mask(cluttered)
+    iou = (mask & body).sum() / (mask | body).sum()
+    assert iou > 0.9, iou  # the skeleton's joints lie in the participant
+    nearest = estimate_body_mask(dataclasses.replace(cluttered, joints=None))
+    assert (nearest & other).sum() > 0.8 * (nearest.sum())  # without one, the nearest person-like region

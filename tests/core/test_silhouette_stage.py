@@ -273,6 +273,7 @@ def test_silhouette_rough_mask_grows_over_fingers_its_depth_measures():
     depth = np.full(mask.shape, 3.5, np.float32)  # the wall
     depth[mask] = 2.0
     depth[16:20, 30:40] = 2.03  # fingers: measured, not in the body index
+    depth[16:20, 34] = np.nan  # with a column of no data across them
     depth[10:30, 42:50] = 2.6  # a pole half a metre behind, not touching the fingers
     depth[25:30, 25:35] = np.nan  # no data
     region = np.zeros(mask.shape, np.int32)
@@ -281,7 +282,28 @@ def test_silhouette_rough_mask_grows_over_fingers_its_depth_measures():
     assert grown[16:20, 30:40].all()  # the fingers joined
     assert not grown[10:30, 42:50].any() and not grown[25:30, 25:35].any()
     assert (grown & ~mask).sum() == 40
-    # at most ``steps`` pixels out, and only inside the hand's region
-    assert grow_along_depth(mask, depth, region, tolerance_m=0.1, steps=3)[16:20, 30:40].sum() == 12
+    # at most two pixels out per step, and only inside the hand's region
+    assert grow_along_depth(mask, depth, region, tolerance_m=0.1, steps=1)[16:20, 30:40].sum() == 8
     region[:, 30:] = 0
     np.testing.assert_array_equal(grow_along_depth(mask, depth, region, tolerance_m=0.1, steps=20), mask)
+
+
+def test_silhouette_keeps_a_finger_the_depth_sees_in_the_background_colours():
+    # a 5 px finger from the hand, painted in the background's colours and measured by depth: too thin for
+    # the 2-pixel certain core everywhere else, kept by the hands' 1-pixel core
+    cap, hand = _hand_over_matching_background()
+    finger = np.zeros((H, W), np.uint8)
+    cv2.line(finger, (114, 70), (114, 80), 1, 5)
+    finger = finger.astype(bool) & ~cap.body_index
+    rng = np.random.default_rng(8)
+    xx = np.mgrid[0:H, 0:W][1]
+    bg = np.array([50.0, 110.0, 170.0]) + 25 * np.cos(xx / 9.0)[..., None] + rng.normal(0, 4, (H, W, 3))
+    color = cap.color.copy()
+    color[finger] = np.clip(np.rint(bg[finger]), 0, 255).astype(np.uint8)
+    body = cap.body_index | finger
+    cap = dataclasses.replace(cap, color=color, body_index=body, depth=np.where(body, 2000, 3500).astype(np.uint16))
+    kept = extract_silhouette(cap, seed=1)
+    assert kept.mask[finger].mean() > 0.95
+    # without the hands' core (and without putting lost pieces back) the matte loses much of it
+    lost = extract_silhouette(cap, params=SilhouetteParams(hand_floor_core_px=0, lost_part_px=10 ** 6), seed=1)
+    assert lost.mask[finger].mean() < 0.8
