@@ -56,6 +56,11 @@ class PersonMaskParams:
     edge_margin_px : int
         A region within this many pixels of the image's top, left or right edge
         touches it (poles, door frames, walls; a person is fully in view).
+    min_relief_m : float
+        A person's body is curved: the RMS distance of a region's points from
+        their best-fitting plane is at least this (persons 2.7-6.0 cm on the
+        tuning scenes; the flat faces of walls, doors, boards and cabinets
+        0-1.6 cm).
     sole_step_m : float
         The feet's lowest ``floor_band_m`` lie in the floor's band and are cut
         with it; they are put back column by column below the person's lowest
@@ -77,6 +82,7 @@ class PersonMaskParams:
     max_above_floor_m: float = 0.3
     edge_margin_px: int = 2
     sole_step_m: float = 0.03
+    min_relief_m: float = 0.02
 
 
 def _points(depth_m: np.ndarray, fx, fy, cx, cy) -> np.ndarray:
@@ -138,6 +144,8 @@ class Region:
         Image edges the region touches (``"top"``, ``"left"``, ``"right"``, ``"bottom"``).
     above_floor_m : float
         Height of its lowest point above the floor plane (NaN without a floor).
+    relief_m : float
+        RMS distance of its points from their best-fitting plane (a flat surface is near 0).
     joints_inside : float
         Fraction of the skeleton's projected joints inside it (NaN without a skeleton).
     problem : str
@@ -152,6 +160,7 @@ class Region:
     fill: float
     edges: tuple
     above_floor_m: float
+    relief_m: float
     joints_inside: float
     problem: str
 
@@ -188,9 +197,11 @@ def _measure(lab: int, labels: np.ndarray, stats, pts: np.ndarray, plane, joint_
         hit = np.zeros(len(u), bool)
         hit[ok] = labels[v[ok], u[ok]] == lab
         inside = float(hit.mean())
+    q = p if len(p) <= 5000 else p[np.random.default_rng(params.seed).choice(len(p), 5000, replace=False)]
+    relief = float(np.linalg.svd(q - q.mean(axis=0), compute_uv=False)[-1] / math.sqrt(len(q)))
     region = Region(label=lab, pixels=int(stats[lab, cv2.CC_STAT_AREA]), depth_m=float(np.median(p[:, 2])),
                     height_m=float(hi - lo), width_m=float(a_hi - a_lo), fill=float(sub.mean()), edges=edges,
-                    above_floor_m=above, joints_inside=inside, problem="")
+                    above_floor_m=above, relief_m=relief, joints_inside=inside, problem="")
     return dataclasses.replace(region, problem=_why_not_a_person(region, params, floor=plane is not None))
 
 
@@ -208,6 +219,9 @@ def _why_not_a_person(r: Region, params: PersonMaskParams, *, floor: bool) -> st
         return f"fills {100 * r.fill:.0f}% of its bounding box (a solid block, not a person's outline)"
     if floor and r.above_floor_m > params.max_above_floor_m:
         return f"floats {r.above_floor_m:.2f} m above the floor (a person stands on it)"
+    if r.relief_m < params.min_relief_m:
+        return (f"is flat (its points lie within {100 * r.relief_m:.1f} cm of a plane: a wall, a door or a board; "
+                "a person's body is curved)")
     return ""
 
 
@@ -280,7 +294,7 @@ def estimate_body_mask(capture: Capture, *, params: PersonMaskParams = PersonMas
 
     The depth image is split into surfaces (:func:`find_regions`); a region
     is person-like when it is clear of the image's top and side edges, 0.8-2.5 m
-    tall and 0.25-2.5 m wide in 3D, not a solid block, and stands on the floor
+    tall and 0.25-2.5 m wide in 3D, not a solid block, not flat, and stands on the floor
     plane when one is found (:func:`_why_not_a_person`). Among those the
     skeleton, when the capture has one, or else nearness chooses
     (:func:`choose_person`). Poles, door frames and walls touch the image's

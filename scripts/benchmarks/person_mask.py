@@ -192,7 +192,7 @@ def empty_scene(capture, mask, kinds, rng, other=None):
 
     grown = cv2.dilate(mask.astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
     for y in np.nonzero(grown.any(axis=1))[0]:
-        xs = np.nonzero(~grown[y])[0]
+        xs = np.nonzero(~grown[y] & (depth[y] > 0))[0]  # the wall and floor, not the sensor's holes (0)
         if len(xs):
             holes = np.nonzero(grown[y])[0]
             filled[y, holes] = np.interp(holes, xs, depth[y, xs])

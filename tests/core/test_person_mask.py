@@ -136,21 +136,32 @@ def test_with_a_skeleton_the_participant_wins_over_a_nearer_second_person(partic
     body = capture.body_index
     h, w = body.shape
     ys, xs = np.nonzero(body)
-    # the participant's silhouette again, shifted beside them and half a metre nearer, feet on the floor's row
-    other = np.zeros_like(body)
+    # the participant again, beside them and half a metre nearer (their own depth relief), feet on the same row
     dx = (xs.max() - xs.min()) + 10
-    ok = xs + dx < w - 3
-    other[ys[ok], xs[ok] + dx] = True
-    other &= ~body
-    if other.sum() < 0.5 * body.sum():
+    if xs.max() + dx >= w - 3:
         dx = -dx
-        other = np.zeros_like(body)
-        ok = xs + dx > 2
-        other[ys[ok], xs[ok] + dx] = True
-        other &= ~body
-    cluttered = _with(capture, other, _person_z(capture) - 0.5)
+    ok = (xs + dx > 2) & (xs + dx < w - 3)
+    depth = capture.depth.astype(np.int64)
+    other = np.zeros_like(body)
+    other[ys[ok], xs[ok] + dx] = True
+    depth[ys[ok], xs[ok] + dx] = depth[ys[ok], xs[ok]] - 500
+    other &= ~body
+    assert other.sum() > 0.5 * body.sum()
+    cluttered = dataclasses.replace(capture, depth=depth.astype(np.uint16), body_index=None)
     mask = estimate_body_mask(cluttered)
     iou = (mask & body).sum() / (mask | body).sum()
     assert iou > 0.9, iou  # the skeleton's joints lie in the participant
     nearest = estimate_body_mask(dataclasses.replace(cluttered, joints=None))
-    assert (nearest & other).sum() > 0.8 * (nearest.sum())  # without one, the nearest person-like region
+    assert (nearest & other).sum() > 0.8 * nearest.sum()  # without one, the nearest person-like region
+
+
+def test_a_life_size_cut_out_of_a_person_is_flat_and_refused(participant):
+    capture, _ = participant
+    body = capture.body_index
+    # the participant's outline as a flat board at their depth, facing the sensor: person-shaped, standing,
+    # but every point within millimetres of one plane
+    board = dataclasses.replace(capture, depth=np.where(body, int(_person_z(capture) * 1000),
+                                                        capture.depth).astype(np.uint16), body_index=None, joints=None)
+    with pytest.raises(HumanModelError, match=r"no standing person found in the depth image: .*is flat \(its points "
+                                              r"lie within 0\.\d cm of a plane: a wall, a door or a board"):
+        estimate_body_mask(board)
