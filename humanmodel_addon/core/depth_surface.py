@@ -218,6 +218,7 @@ def rigid_groups_basis(n_vertices: int, groups=()) -> sp.csr_matrix:
 
 def fit_depth_surface(capture, model_cam: np.ndarray, triangles: np.ndarray, *, shift_line=None,
                       laplacian: sp.csr_matrix | None = None, basis: sp.csr_matrix | None = None,
+                      unread: np.ndarray | None = None,
                       params: DepthSurfaceParams = DepthSurfaceParams()) -> DepthSurface:
     """The smooth per-vertex ray offsets that put the model's front on the depth image (module docstring).
 
@@ -229,6 +230,9 @@ def fit_depth_surface(capture, model_cam: np.ndarray, triangles: np.ndarray, *, 
         :func:`mesh_laplacian` of the mesh (pass it to reuse it across captures).
     basis : (V, U) sparse, optional
         :func:`rigid_groups_basis`: vertices sharing an unknown move together.
+    unread : (n,) int64, optional
+        Vertices whose depth readings are not used (they move with their
+        neighbours through the membrane).
 
     Returns
     -------
@@ -237,6 +241,9 @@ def fit_depth_surface(capture, model_cam: np.ndarray, triangles: np.ndarray, *, 
     """
     V = len(model_cam)
     observed, w0 = observed_offsets(capture, model_cam, triangles, shift_line=shift_line, params=params)
+    if unread is not None and len(unread):
+        w0[np.asarray(unread, np.int64)] = 0.0
+        observed[np.asarray(unread, np.int64)] = np.nan
     read = w0 > 0
     if not read.any():
         return DepthSurface(np.zeros(V), observed, w0, float("nan"))

@@ -155,6 +155,13 @@ class ReshapeParams:
         contour-only fit.
     depth_surface_fit : DepthSurfaceParams
         Its options.
+    depth_unread_parts : tuple of str
+        End parts whose depth readings the depth fit leaves out; they keep
+        the depth the outline fit gave them (their joints' re-measured depth)
+        and move only with their neighbours. The feet by default: their
+        readings (the top of a foot seen at a grazing angle, next to the
+        floor) put them 20-40 mm too far on the tuning population (foot depth
+        error -1 mm mean before the depth fit, +25 mm after).
     body_prior : bool
         With a shape space for the template (the shipped one's MakeHuman
         targets, :mod:`.body_prior`) and the depth fit run (not with
@@ -196,6 +203,7 @@ class ReshapeParams:
     depth_fit: DepthJointsParams = DepthJointsParams()
     depth_surface: bool = True
     depth_surface_fit: DepthSurfaceParams = DepthSurfaceParams()
+    depth_unread_parts: tuple = ("foot_l", "foot_r")
     body_prior: bool = True
     prior: PriorParams = PriorParams()
     untangle: bool = True
@@ -938,9 +946,11 @@ def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: n
     placement, tris = segmented.placement, _triangles(template)
     if params.depth_surface and capture.depth is not None and capture.body_index is not None:
         t0 = time.perf_counter()
+        unread = [anchors.end_sets[p] for p in params.depth_unread_parts if p in anchors.end_sets]
         vertices, surface = _fit_front_to_depth(template, anchors, decoded, placement, capture, tris,
                                                 segmented.joints_cam if params.repose else None, shift_line,
-                                                params.depth_surface_fit)
+                                                params.depth_surface_fit,
+                                                np.concatenate(unread) if unread else None)
         contour_vertices = decoded
         timings["depth_surface"] = time.perf_counter() - t0
         if (params.body_prior and not params.repose and shape_space is not None
@@ -1001,7 +1011,8 @@ def _surface_operators(template: Template, anchors: Anchors, tris: np.ndarray):
 
 def _fit_front_to_depth(template: Template, anchors: Anchors, vertices: np.ndarray, placement: Placement,
                         capture: Capture, tris: np.ndarray, repose_joints: Optional[np.ndarray], shift_line,
-                        params: DepthSurfaceParams) -> tuple[np.ndarray, DepthSurface]:
+                        params: DepthSurfaceParams, unread: Optional[np.ndarray] = None
+                        ) -> tuple[np.ndarray, DepthSurface]:
     """The decoded rest-pose model moved along the camera rays onto the depth image, back in rest space.
 
     With ``repose_joints`` the model is posed to them first (as the texture
@@ -1021,7 +1032,7 @@ def _fit_front_to_depth(template: Template, anchors: Anchors, vertices: np.ndarr
     cam = placement.apply(posed)
     laplacian, basis = _surface_operators(template, anchors, tris)
     surface = fit_depth_surface(capture, cam, tris, shift_line=shift_line, laplacian=laplacian, basis=basis,
-                                params=params)
+                                unread=unread, params=params)
     moved = placement.inverse(move_along_rays(cam, surface.offsets))
     if blend is not None:
         h = np.column_stack([moved, np.ones(len(moved))])

@@ -89,3 +89,24 @@ def test_no_person_pixels_means_no_move(prepared, template_capture):
     tris = quads_to_triangles(t.face_vertex_counts, t.face_vertices)
     fit = depth_surface.fit_depth_surface(capture, cam.to_camera(t.vertices), tris)   # an empty body mask
     assert fit.n_read == 0 and not fit.offsets.any()
+
+
+def test_unread_feet_keep_their_depth_when_their_readings_are_off(prepared, template_capture):
+    """Readings of the feet (grazing, by the floor) 4 cm too far: left unread, the feet stay where they were."""
+    capture, _ = template_capture
+    t, cam, anchors = prepared.template, prepared.anchors.camera, prepared.anchors
+    p = cam.to_camera(t.vertices)
+    xy, _ = cam.project(t.vertices)
+    feet = np.concatenate([anchors.end_sets["foot_l"], anchors.end_sets["foot_r"]])
+    z = p[:, 2].copy()
+    z[feet] += 0.04
+    tris = quads_to_triangles(t.face_vertex_counts, t.face_vertices)
+    r = rasterize(xy, z, tris, width=cam.width, height=cam.height, supersample=1)
+    far_feet = dataclasses.replace(capture, depth=np.where(r.covered, np.round(1000 * r.depth), 0).astype(np.uint16),
+                                   body_index=r.covered)
+    basis = depth_surface.rigid_groups_basis(t.n_vertices, list(anchors.end_sets.values()))
+    read = depth_surface.fit_depth_surface(far_feet, p, tris, basis=basis)
+    unread = depth_surface.fit_depth_surface(far_feet, p, tris, basis=basis, unread=feet)
+    assert np.median(read.offsets[feet]) > 0.02, np.median(read.offsets[feet])
+    assert np.abs(unread.offsets[feet]).max() < 0.005, np.abs(unread.offsets[feet]).max()
+    assert not (unread.weights[feet] > 0).any() and np.isnan(unread.observed[feet]).all()
