@@ -73,15 +73,18 @@ class PriorParams:
         Membrane weight of the blend between the fitted back and the seen body.
     unseen_weight : float
         Weight in the fit of the vertices nobody saw (the seen ones weigh 1):
-        they are still the template's, so they mostly only steady the fit
-        (6 tuning participants, seed 5: body per-vertex mean 23.4 mm with 1,
-        22.8 with 0.001, 22.5 with 0.1).
+        they are still the template's, so they mostly only steady the fit,
+        and pull the fitted back toward the template's thinner one (tuning
+        population, seed 1: chest / waist girth error 49.8 / 34.5 mm mean with
+        0.1, 41.3 / 26.3 with 0.01, 37.6 / 25.1 with 0; body per-vertex mean
+        19.8, 19.5, 19.5 mm; earlier, 6 tuning participants of seed 5: 23.4 mm
+        with 1, 22.8 with 0.001, 22.5 with 0.1).
     """
 
     components: int = 60
     ridge: float = 1e-6
     seam_smoothness: float = 1.0
-    unseen_weight: float = 0.1
+    unseen_weight: float = 0.001
 
 
 @dataclasses.dataclass(frozen=True)
