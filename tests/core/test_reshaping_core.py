@@ -1,4 +1,6 @@
 """Reshaping (§5.2): a participant identical to the template gives back the template."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -44,11 +46,11 @@ def test_kraevoy_baseline_runs_on_the_same_input(prepared, template_capture):
 
 def test_missing_skeleton_is_a_clear_error(prepared, template_capture):
     capture, contour = template_capture
-    import dataclasses
-
-    no_joints = dataclasses.replace(capture, joints=None)
-    with pytest.raises(HumanModelError, match="skeleton"):
-        pipeline.run(no_joints, prepared, contour=contour, texture=False)
+    # no skeleton, and nothing to estimate one from (no body mask; the outline is given, so none is looked for):
+    # the reshaping's own requirement answers, naming the piece, the stage and the capture
+    no_skeleton = dataclasses.replace(capture, joints=None, body_index=None)
+    with pytest.raises(HumanModelError, match=r"^reshaping needs a tracked skeleton; this capture \(.+\) has none$"):
+        pipeline.run(no_skeleton, prepared, contour=contour, texture=False)
 
 
 def test_unknown_mode_is_refused():
@@ -81,8 +83,6 @@ def test_limb_guide_puts_the_limb_joints_on_the_participants(prepared):
 
 
 def test_a_capture_without_skeleton_gets_an_estimated_one(prepared):
-    import dataclasses
-
     from humanmodel_addon.core import simulator
 
     capture, truth = simulator.simulate_participant(7, params=simulator.SimulatorParams(supersample=1))
