@@ -2,7 +2,7 @@
 
 core -> (stdlib, numpy, scipy, cv2) only; devices -> core; blender -> core, devices;
 the registration's first tier imports no core at module level; no import cycle at
-module level inside the core.
+module level inside the core; ARCHITECTURE.md's and the README's stage tables list pipeline.STAGES in order.
 """
 import ast
 import pathlib
@@ -125,11 +125,21 @@ def test_no_import_cycle_at_module_level_in_the_core():
     assert not cycle, "module-level import cycles in the core:\n" + "\n".join(cycle)
 
 
-def test_architecture_md_lists_every_stage_of_the_orchestrator():
+def _stage_table(path: pathlib.Path) -> list:
+    """The first column of the table whose header starts with ``| stage |``, backticks stripped."""
+    lines = path.read_text().splitlines()
+    (start,) = [i for i, line in enumerate(lines) if line.startswith("| stage |")]
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("|"):
+            break
+        rows.append(line.split("|")[1].strip().strip("`"))
+    return rows
+
+
+def test_architecture_md_and_the_readme_list_the_stages_of_the_orchestrator_in_order():
     from humanmodel_addon.core.pipeline import STAGES
 
-    text = (REPO / "ARCHITECTURE.md").read_text()
-    rows = {line.split("|")[1].strip().strip("`") for line in text.splitlines()
-            if line.startswith("| `")}
-    missing = [name for name, _ in STAGES if name not in rows]
-    assert not missing, f"ARCHITECTURE.md's stage table lacks {missing}"
+    names = [name for name, _ in STAGES]
+    for doc in ("ARCHITECTURE.md", "README.md"):
+        assert _stage_table(REPO / doc) == names, f"{doc}'s stage table differs from pipeline.STAGES {names}"
