@@ -15,9 +15,10 @@ import pathlib
 
 import bpy
 
+from ..core import capture_formats as captures
 from ..core import stage_images
 from ..core.errors import HumanModelError
-from . import (captures, dependencies, image_io, model_io, preferences, properties, runtime, template_cache,
+from . import (dependencies, image_io, model_io, preferences, properties, runtime, template_cache,
                template_io, user_template)
 from .progress import ProgressReporter
 

@@ -382,7 +382,7 @@ def measure_kind(kind: str) -> dict:
     import bpy
 
     from humanmodel_addon.blender import runtime, template_io
-    from humanmodel_addon.blender.captures import SAMPLE_CAPTURE
+    from humanmodel_addon.core.capture_formats import SAMPLE_CAPTURE
     from humanmodel_addon.core import truth_measures
 
     body, rig = fresh_kind(kind)

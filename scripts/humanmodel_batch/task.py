@@ -218,7 +218,7 @@ def undo_malloc_trim() -> None:
 
 
 def _model_capture(job: Job, shared: SharedTemplate) -> dict:
-    from humanmodel_addon.blender import captures
+    from humanmodel_addon.core import capture_formats as captures
     from humanmodel_addon.core import pipeline, truth_measures
     from humanmodel_addon.core.measurements import in_cm
 

@@ -45,7 +45,7 @@ def snapshot(root: pathlib.Path) -> dict:
 @pytest.fixture(scope="module")
 def sims(tmp_path_factory):
     """Capture folders with simulator truth: copies of the committed sample (a simulated participant)."""
-    from humanmodel_addon.blender.captures import SAMPLE_CAPTURE
+    from humanmodel_addon.core.capture_formats import SAMPLE_CAPTURE
 
     root = tmp_path_factory.mktemp("sims")
     return [pathlib.Path(shutil.copytree(SAMPLE_CAPTURE, root / name)) for name in ("s11", "s12")]

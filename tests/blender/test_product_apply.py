@@ -19,7 +19,7 @@ os.environ.setdefault("HUMANMODEL_CACHE_DIR", str(REPO / ".cache" / "encodings")
 
 from humanmodel_addon.blender import (image_io, mesh_io, model_io, runtime, template_io,  # noqa: E402
                                       user_template)
-from humanmodel_addon.blender.captures import SAMPLE_CAPTURE  # noqa: E402
+from humanmodel_addon.core.capture_formats import SAMPLE_CAPTURE  # noqa: E402
 from humanmodel_addon.core.template import evaluate_rules  # noqa: E402
 
 

@@ -18,7 +18,7 @@ os.environ.setdefault("HUMANMODEL_CACHE_DIR", str(REPO / ".cache" / "encodings")
 
 from humanmodel_addon.blender import armature_io, model_io, runtime, template_io  # noqa: E402
 from humanmodel_addon.core import truth_measures as metrics  # noqa: E402
-from humanmodel_addon.blender.captures import SAMPLE_CAPTURE  # noqa: E402
+from humanmodel_addon.core.capture_formats import SAMPLE_CAPTURE  # noqa: E402
 
 LOOSE_MEAN_M = 0.06
 

@@ -2,7 +2,8 @@
 
 core -> (stdlib, numpy, scipy, cv2) only; devices -> core; blender -> core, devices;
 the registration's first tier imports no core at module level; no import cycle at
-module level inside the core; ARCHITECTURE.md's and the README's stage tables list pipeline.STAGES in order.
+module level inside the core; no pure helper in the Blender layer; ARCHITECTURE.md's and the README's stage
+tables list pipeline.STAGES in order.
 """
 import ast
 import pathlib
@@ -123,6 +124,27 @@ def test_no_import_cycle_at_module_level_in_the_core():
         if m not in state:
             visit(m, [m])
     assert not cycle, "module-level import cycles in the core:\n" + "\n".join(cycle)
+
+
+#: The Blender layer's modules that import no Blender module, and why they still belong there (not pure helpers:
+#: the rest of the core's kind of work goes to core/).
+BLENDER_WITHOUT_BPY = {
+    "__init__": "the package",
+    "dependencies": "the first registration tier's wheel check, importable whatever is missing",
+    "runtime": "the add-on's per-scene state between operators",
+    "template_cache": "the extension's warm-up thread when Blender enables it",
+}
+
+
+def test_the_blender_layer_holds_no_pure_helpers():
+    offenders = []
+    for path in sorted((PACKAGE / "blender").glob("*.py")):
+        blender = {"bpy", "bmesh", "mathutils", "bpy_extras", "gpu"}
+        if not any(name.split(".")[0] in blender for _, name in _imports(path)) \
+                and path.stem not in BLENDER_WITHOUT_BPY:
+            offenders.append(f"blender/{path.name}")
+    assert not offenders, ("modules of the Blender layer that use no Blender module belong in core/ (or, if they "
+                           f"are Blender glue, in BLENDER_WITHOUT_BPY with why): {offenders}")
 
 
 def _stage_table(path: pathlib.Path) -> list:

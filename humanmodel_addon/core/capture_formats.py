@@ -1,14 +1,18 @@
-"""Loading a capture into the add-on's runtime state (no bpy data touched)."""
+"""A capture from any folder the product reads: HumanModel capture folders, TUM RGB-D sequences, fakenect recordings.
+
+The Blender layer's Load Capture and the batch script call :func:`load_any`.
+"""
 from __future__ import annotations
 
 import pathlib
 
-from ..core.capture import JSON_FILE, load_capture
-from ..core.errors import HumanModelError
+from .capture_folder import JSON_FILE, load_capture
+from .errors import HumanModelError
 
 #: The committed sample capture (a simulated participant with its truth/).
 SAMPLE_CAPTURE = pathlib.Path(__file__).resolve().parents[1] / "data" / "sample_capture"
 
+#: The formats, as (identifier, name, description) (the Load Capture operator's choices).
 FORMATS = (("AUTO", "Automatic", "Tell the format from the folder's files"),
            ("HUMANMODEL", "HumanModel Capture", "A folder with capture.json, color.png, depth.png, ..."),
            ("TUM", "TUM RGB-D", "A TUM RGB-D sequence (rgb.txt, depth.txt)"),
@@ -16,6 +20,7 @@ FORMATS = (("AUTO", "Automatic", "Tell the format from the folder's files"),
 
 
 def detect_format(folder: pathlib.Path) -> str:
+    """The format of a capture folder, told from its files (a ``FORMATS`` identifier)."""
     if (folder / JSON_FILE).is_file():
         return "HUMANMODEL"
     if (folder / "rgb.txt").is_file() and (folder / "depth.txt").is_file():
@@ -46,11 +51,11 @@ def load_any(folder, fmt: str = "AUTO"):
     if fmt == "HUMANMODEL":
         return load_capture(folder), []
     if fmt == "TUM":
-        from ..core.importers import import_tum
+        from .importers import import_tum
 
         return import_tum(folder)
     if fmt == "FAKENECT":
-        from ..core.importers import import_fakenect
+        from .importers import import_fakenect
 
         return import_fakenect(folder)
     raise HumanModelError(f"unknown capture format {fmt!r}; expected one of {[f[0] for f in FORMATS]}")
