@@ -177,3 +177,22 @@ def pixels_to_uv(xy: np.ndarray, width: int, height: int) -> np.ndarray:
     """
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     return np.column_stack([(xy[:, 0] + 0.5) / width, 1.0 - (xy[:, 1] + 0.5) / height])
+
+
+def uv_to_pixels(uv: np.ndarray, width: int, height: int) -> np.ndarray:
+    """UVs of an image to its pixels: the inverse of :func:`pixels_to_uv` (the same one convention).
+
+    Parameters
+    ----------
+    uv : (..., 2) float32 or float64
+        ``(u, v)``, origin bottom-left.
+    width, height : int
+        The image's (or texture's) size in pixels.
+
+    Returns
+    -------
+    (..., 2), the dtype of ``uv``
+        Pixels ``(x, y)``, origin top-left, y down; pixel centres on integers.
+    """
+    uv = np.asarray(uv)
+    return np.stack([uv[..., 0] * width - 0.5, (1.0 - uv[..., 1]) * height - 0.5], axis=-1)

@@ -157,7 +157,7 @@ def observed_offsets(capture, model_cam: np.ndarray, triangles: np.ndarray, *, s
     p = np.array(model_cam, np.float64)
     if shift_line is not None and any(shift_line):
         # the depth image's surface lands (a + b x) color pixels right of the color image's: go there first
-        x = kc.fx * p[:, 0] / p[:, 2] + kc.cx
+        x = project_points(p, kc.matrix())[:, 0]
         p[:, 0] += (shift_line[0] + shift_line[1] * x) * p[:, 2] / kc.fx
     p_d = (p - t) @ R
     xy = project_points(p_d, kd.matrix(), kd.distortion)

@@ -249,11 +249,11 @@ def model_coverage(vertices_camera, triangles, intrinsics, *, supersample: int =
     -------
     (H, W) float64 in [0, 1]
     """
+    from .camera import project_points
     from .raster import coverage
 
     v = np.asarray(vertices_camera, np.float64)
-    uv = v @ intrinsics.matrix().T
-    xy = uv[:, :2] / uv[:, 2:3]
+    xy = project_points(v, intrinsics.matrix())
     return coverage(xy, v[:, 2], triangles, width=intrinsics.width, height=intrinsics.height,
                     supersample=supersample)
 

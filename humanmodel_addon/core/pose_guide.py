@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from .camera import FRONT_VIEW_ROTATION
+from .camera import FRONT_VIEW_ROTATION, project_points
 from .capture import Intrinsics
 from .errors import HumanModelError
 from .raster import quads_to_triangles, rasterize
@@ -73,8 +73,7 @@ def guide_mask(template: Template, color: Intrinsics, params: GuideParams = Guid
     p = guide_camera_points(template, params)
     if np.any(p[:, 2] <= 0.05):
         raise HumanModelError("the guide template is behind the sensor; check the distance and tilt")
-    xy = p @ color.matrix().T
-    xy = xy[:, :2] / xy[:, 2:3]
+    xy = project_points(p, color.matrix())
     tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
     raster = rasterize(xy, p[:, 2], tris, width=color.width, height=color.height, supersample=params.supersample)
     return raster.coverage().astype(np.float32)

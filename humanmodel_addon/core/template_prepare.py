@@ -30,6 +30,7 @@ import json
 import numpy as np
 
 from . import user_files
+from .body_parts import END_PARTS
 from .errors import HumanModelError
 from .makehuman import KINECT_JOINT_BONES
 from .skeleton import JOINT_NAMES
@@ -469,7 +470,7 @@ def core_bone_names(bone_names, bone_parents: np.ndarray, kinect_bones: np.ndarr
                 raise HumanModelError(f"the {'left' if side == 'l' else 'right'} foot bone {names[foot]!r} "
                                       "has no toe bone below it; the rig needs a toe bone under each foot")
             wanted[children[0]] = f"ball_{side}"
-    for core in ("head", "hand_l", "hand_r", "foot_l", "foot_r"):
+    for core in END_PARTS:  # each end part is the bone of its name
         if core not in wanted.values():
             raise HumanModelError(f"no bone of the rig could serve as {core!r}: two Kinect joints share its bone")
     taken = set(wanted.values())

@@ -20,6 +20,7 @@ import numpy as np
 from benchmarks.common import Section, md_table
 from benchmarks.population import build_seconds, participants
 
+from humanmodel_addon.core.camera import FRONT_VIEW_ROTATION, PinholeCamera, intrinsics_matrix
 from humanmodel_addon.core.capture import load_capture
 from humanmodel_addon.core.evaluation import fractional_alpha_per_contour_point
 from humanmodel_addon.core.raster import quads_to_triangles, rasterize
@@ -47,9 +48,10 @@ def run(ctx) -> Section:
     # The shared rasteriser on the template at 1280x960 (2x supersampling of 640x480).
     tpl = load_template()
     tris = quads_to_triangles(tpl.face_vertex_counts, tpl.face_vertices)
-    v = tpl.vertices - np.array([0.0, -2.5, 0.9])
-    z = v[:, 1]
-    xy = np.stack([525.0 * v[:, 0] / z + 319.5, -525.0 * v[:, 2] / z + 239.5], axis=1)
+    eye = np.array([0.0, -2.5, 0.9])  # a Kinect v1 colour camera 2.5 m in front of the template, at 0.9 m
+    cam = PinholeCamera(intrinsics_matrix(525.0, 525.0, 319.5, 239.5), 640, 480, FRONT_VIEW_ROTATION,
+                        -FRONT_VIEW_ROTATION @ eye)
+    xy, z = cam.project(tpl.vertices)
     times = []
     for _ in range(3):
         t1 = time.perf_counter()

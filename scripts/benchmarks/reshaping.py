@@ -24,6 +24,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from benchmarks.common import Section, md_table
+from humanmodel_addon.core.body_parts import END_PARTS
+from humanmodel_addon.core.camera import project_points
 from humanmodel_addon.core.simulator import as_reported_camera, rendering_calibration
 from benchmarks.population import participants
 from benchmarks.runs import prepared, results
@@ -56,8 +58,7 @@ def _wrong_matches(res, capture, truth, template) -> tuple[int, int]:
     """
     rs = res.reshape
     interval = rs.segmentation.interval if rs.segmentation is not None else 3.0
-    true_xy = truth.vertices_camera @ rendering_calibration(truth).color.matrix().T
-    true_xy = true_xy[:, :2] / true_xy[:, 2:3]
+    true_xy = project_points(truth.vertices_camera, rendering_calibration(truth).color.matrix())
     tree = cKDTree(truth.contour)
     wrong = evaluable = 0
     for vids, target, matched in zip(rs.anchor_sets, rs.target_xy, rs.matched):
@@ -79,7 +80,7 @@ def run(ctx) -> Section:
     prep = prepared(ctx)
     template = prep.template
     tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
-    end = np.concatenate([template.part_vertices(p) for p in ("head", "hand_l", "hand_r", "foot_l", "foot_r")])
+    end = np.concatenate([template.part_vertices(p) for p in END_PARTS])
     body = np.setdiff1d(np.arange(template.n_vertices), end)
     parts = {name: (body if bones is None else np.concatenate([template.part_vertices(b) for b in bones]))
              for name, bones in VERTEX_PARTS}

@@ -50,7 +50,9 @@ from benchmarks.common import Section, md_table
 from benchmarks.population import participants
 
 from humanmodel_addon.core import evaluation, texture
+from humanmodel_addon.core.camera import project_points, uv_to_pixels
 from humanmodel_addon.core.raster import quads_to_triangles, rasterize
+from humanmodel_addon.core.simulator import rendering_calibration
 
 SIZE = 2048
 GOAL_FP = 0.005
@@ -79,21 +81,18 @@ def _model_camera(template, reshape, capture):
     return model_camera_vertices(reshape, template, capture)  # posed when it was reposed
 
 
-def _project(points, matrix):
-    return points[:, :2] / points[:, 2:3] * [matrix[0, 0], matrix[1, 1]] + matrix[:2, 2]
-
-
 def _render_corners(template, cam, matrix, width, height):
     """Raster of the model over face corners (so corner attributes such as UVs interpolate)."""
     corners = quads_to_triangles(template.face_vertex_counts, np.arange(len(template.face_vertices)))
     fv = template.face_vertices
-    xy = _project(cam, matrix)
+    xy = project_points(cam, matrix)
     return rasterize(xy[fv], cam[fv, 2], corners, width=width, height=height)
 
 
 def _texel_of(uv, size):
-    col = np.clip(np.rint(uv[:, 0] * size - 0.5), 0, size - 1).astype(np.int64)
-    row = np.clip(np.rint((1.0 - uv[:, 1]) * size - 0.5), 0, size - 1).astype(np.int64)
+    xy = uv_to_pixels(uv, size, size)
+    col = np.clip(np.rint(xy[:, 0]), 0, size - 1).astype(np.int64)
+    row = np.clip(np.rint(xy[:, 1]), 0, size - 1).astype(np.int64)
     return row, col
 
 
@@ -101,8 +100,8 @@ def _shade_textured(raster, template, atlas):
     """RGB image of the model textured with the atlas (bilinear), black where empty."""
     S = atlas.shape[0]
     uv = raster.interpolate(template.face_uvs.astype(np.float64))
-    mx = (uv[..., 0] * S - 0.5).astype(np.float32)
-    my = ((1.0 - uv[..., 1]) * S - 0.5).astype(np.float32)
+    xy = uv_to_pixels(uv, S, S)
+    mx, my = xy[..., 0].astype(np.float32), xy[..., 1].astype(np.float32)
     img = cv2.remap(atlas, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     img[~raster.covered] = 0
     return img
@@ -151,8 +150,9 @@ def false_rates(template, cam, capture, truth, tex):
     bg[model] = (src >= 0) & true_bg[np.maximum(src, 0)]
     out["atlas"] = evaluation.texture_false_rates(model, true_mask, background_on_model_mask=bg)
     cuv = r.interpolate(tex.camera_uv[template.face_vertices].astype(np.float64))[model]
-    x = np.clip(np.rint(cuv[:, 0] * W - 0.5), 0, W - 1).astype(np.int64)
-    y = np.clip(np.rint((1.0 - cuv[:, 1]) * H - 0.5), 0, H - 1).astype(np.int64)
+    cxy = uv_to_pixels(cuv, W, H)
+    x = np.clip(np.rint(cxy[:, 0]), 0, W - 1).astype(np.int64)
+    y = np.clip(np.rint(cxy[:, 1]), 0, H - 1).astype(np.int64)
     bg = np.zeros_like(model)
     bg[model] = true_bg[y * W + x]
     out["camera_uv"] = evaluation.texture_false_rates(model, true_mask, background_on_model_mask=bg)
@@ -163,16 +163,15 @@ def colour_errors(template, capture, truth, tex):
     """Mean absolute colour error of observed texels against the truth at their true surface point."""
     lay = texture.uv_layout(template.face_vertex_counts, template.face_vertices, template.face_uvs,
                             size=tex.size)
-    c = truth.participant["calibration_true"]["color"]
-    K = np.array([[c["fx"], 0.0, c["cx"]], [0.0, c["fy"], c["cy"]], [0.0, 0.0, 1.0]])
+    K = rendering_calibration(truth).color.matrix()
     H, W = truth.alpha.shape
     v = truth.vertices_camera
     tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
-    zbuf = rasterize(_project(v, K), v[:, 2], tris, width=W, height=H).depth.ravel()
+    zbuf = rasterize(project_points(v, K), v[:, 2], tris, width=W, height=H).depth.ravel()
     obs = tex.observed.ravel()[lay.texel]
     interp = lay.interpolation[obs]
     p = np.column_stack([interp @ v[:, k] for k in range(3)])
-    xy = _project(p, K)
+    xy = project_points(p, K)
     x = np.rint(xy[:, 0]).astype(np.int64)
     y = np.rint(xy[:, 1]).astype(np.int64)
     inside = (x >= 0) & (x < W) & (y >= 0) & (y < H)

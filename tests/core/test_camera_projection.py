@@ -31,3 +31,15 @@ def test_pixel_centres_map_to_uv_texel_centres():
 
     uv = pixels_to_uv(np.array([[0.0, 0.0], [639.0, 479.0], [-0.5, -0.5]]), 640, 480)
     np.testing.assert_allclose(uv, [[0.5 / 640, 1 - 0.5 / 480], [1 - 0.5 / 640, 0.5 / 480], [0.0, 1.0]])
+
+
+def test_uv_to_pixels_inverts_pixels_to_uv_and_keeps_the_dtype():
+    from humanmodel_addon.core.camera import pixels_to_uv, uv_to_pixels
+
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(-0.5, 639.5, (50, 2)) * [1.0, 0.75]
+    np.testing.assert_allclose(uv_to_pixels(pixels_to_uv(xy, 640, 480), 640, 480), xy, atol=1e-9)
+    grid = pixels_to_uv(xy, 640, 480).reshape(5, 10, 2).astype(np.float32)  # an (H, W, 2) UV image
+    back = uv_to_pixels(grid, 640, 480)
+    assert back.shape == (5, 10, 2) and back.dtype == np.float32
+    np.testing.assert_allclose(back.reshape(-1, 2), xy, atol=1e-3)

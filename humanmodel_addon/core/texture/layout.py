@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 from scipy import ndimage, sparse
 
+from ..camera import uv_to_pixels
 from ..errors import HumanModelError
 from ..raster import quads_to_triangles, rasterize
 
@@ -185,7 +186,7 @@ def uv_layout(face_vertex_counts: np.ndarray, face_vertices: np.ndarray, face_uv
             return loaded
     t0 = time.perf_counter()
     corners = quads_to_triangles(counts, np.arange(len(verts)))  # corner triangles, same fan as the vertices'
-    xy = np.column_stack([uvs[:, 0] * size - 0.5, (1.0 - uvs[:, 1]) * size - 0.5])  # texel centres on integers
+    xy = uv_to_pixels(uvs, size, size)  # texel centres on integers
     r = rasterize(xy, np.ones(len(xy)), corners, width=size, height=size, perspective=False)
     flat_tri = r.triangle.ravel()
     texel = np.flatnonzero(flat_tri >= 0)
