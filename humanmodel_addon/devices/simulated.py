@@ -40,7 +40,7 @@ from ..core.capture_session import Frame
 from ..core.errors import HumanModelError
 from ..core.pose import camera_to_upright, swing_limbs, upright_to_camera
 from ..core.skeleton import JOINT_NAMES
-from .base import Capabilities, DeviceUnavailable, FrameSource
+from .base import Capabilities, FrameSource
 
 #: Arrival latency of each stream, seconds (§6.1: the color image is the fastest, the skeleton the slowest).
 DEFAULT_LATENCY = {"color": 0.03, "depth": 0.07, "skeleton": 0.12}
@@ -125,10 +125,7 @@ class SimulatorRenderer:
     """
 
     def __init__(self, seed: int = 0, *, params=None, template=None, jitter_m: float = 0.005):
-        try:
-            from ..core import simulator
-        except ImportError as err:  # pragma: no cover - the simulator ships with the extension
-            raise DeviceUnavailable(f"the simulator is not available ({err})", missing="library") from None
+        from ..core import simulator
         from ..core.raster import quads_to_triangles
         from ..core.simulation.kinect import burrus_calibration, true_calibration
         from ..core.template import load_template

@@ -21,12 +21,11 @@ import time
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from benchmarks.common import Section, md_table
 
 from humanmodel_addon.core import silhouette as sil
-from humanmodel_addon.core.evaluation import contour_gap
+from humanmodel_addon.core.evaluation import contour_diff, contour_gap
 from humanmodel_addon.core.trimap import UNKNOWN
 
 #: Issue 19's goals on the evaluation population (issue 16's were 0.8 / 1.2 px).
@@ -48,16 +47,6 @@ def participants(ctx):
 
 
 # --------------------------------------------------------------------------- metrics
-
-def contour_diff(generated: np.ndarray, true: np.ndarray) -> float:
-    """§6.3.1 Diff: mean distance from each generated contour pixel to the nearest true contour point."""
-    try:
-        from humanmodel_addon.core.evaluation import contour_diff as shared
-    except ImportError:
-        d, _ = cKDTree(true).query(generated)
-        return float(d.mean())
-    return shared(generated, true)
-
 
 def alpha_errors(alpha: np.ndarray, true_alpha: np.ndarray, trimap: np.ndarray) -> tuple[float, float]:
     """SAD (/1000) and MSE over the unknown band, alpha in 0..1 (technical notes §4.3)."""

@@ -1,7 +1,11 @@
 """Blender-layer tests run Blender headless through the bpy wheel, one fresh scene per test."""
+import importlib.util
+
 import pytest
 
-bpy = pytest.importorskip("bpy", reason="the Blender-layer tests need the bpy wheel (make test installs it)")
+if importlib.util.find_spec("bpy") is None:  # a Python without the wheel (the core tests alone)
+    pytest.skip("the Blender-layer tests need the bpy wheel (make test installs it)", allow_module_level=True)
+import bpy  # noqa: E402  (installed but broken is an error, not a skip)
 
 
 @pytest.fixture(scope="session")

@@ -10,8 +10,6 @@ import sys
 
 import pytest
 
-pytest.importorskip("bpy", reason="the Blender-layer tests need the bpy wheel (make test installs it)")
-
 REPO = pathlib.Path(__file__).resolve().parents[2]
 
 _PROBE = r"""

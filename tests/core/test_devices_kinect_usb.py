@@ -5,12 +5,11 @@ import struct
 
 import numpy as np
 import pytest
+import usb.core as usb_core  # pyusb is a pinned test dependency (scripts/requirements-dev*.txt)
+from usb.backend import IBackend
 
-usb_core = pytest.importorskip("usb.core")
-from usb.backend import IBackend  # noqa: E402
-
-from humanmodel_addon.devices import kinect_v1_usb as kusb  # noqa: E402
-from humanmodel_addon.devices.base import DeviceUnavailable  # noqa: E402
+from humanmodel_addon.devices import kinect_v1_usb as kusb
+from humanmodel_addon.devices.base import DeviceUnavailable
 
 
 class _Descriptor:

@@ -29,16 +29,14 @@ def run(tmp_path_factory):
     renderer = device.renderer
     session = CaptureSession(template_pose_ranges(renderer.template), calibration=device.calibration,
                              device=device.name)
-    motor = backend = None
-    if importlib.util.find_spec("usb") is not None:
-        spec = importlib.util.spec_from_file_location(
-            "devices_fake_usb_e2e", pathlib.Path(__file__).with_name("test_devices_kinect_usb.py"))
-        fake = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(fake)
-        backend = fake.FakeBackend()
-        from humanmodel_addon.devices.kinect_v1_usb import find_motor
-        motor = find_motor(backend=backend)
-        backend.transfers.clear()
+    spec = importlib.util.spec_from_file_location(
+        "devices_fake_usb_e2e", pathlib.Path(__file__).with_name("test_devices_kinect_usb.py"))
+    fake = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(fake)
+    backend = fake.FakeBackend()
+    from humanmodel_addon.devices.kinect_v1_usb import find_motor
+    motor = find_motor(backend=backend)
+    backend.transfers.clear()
     updates, frames, last_state, after = [], [], None, 0
     for frame in device.frames():
         update = session.step(device.now(), frame=frame)
@@ -100,8 +98,6 @@ def test_devices_simulated_moving_frames_show_the_motion(run):
 
 
 def test_devices_simulated_led_mirrors_the_session(run):
-    if run["backend"] is None:
-        pytest.skip("pyusb not installed")
     leds = [t[2] for t in run["backend"].transfers if t[:2] == (0x40, 0x06)]
     assert leds[0] == 3 and leds[-1] == 1  # yellow adjusting ... green captured
     assert 2 in leds  # red while holding

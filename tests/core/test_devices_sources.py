@@ -76,7 +76,6 @@ def test_devices_discover_says_why_and_how():
 
 
 def test_devices_discover_finds_a_motor_on_a_fake_bus():
-    pytest.importorskip("usb.core")
     spec = importlib.util.spec_from_file_location("devices_fake_usb",
                                                   pathlib.Path(__file__).with_name("test_devices_kinect_usb.py"))
     fake = importlib.util.module_from_spec(spec)
