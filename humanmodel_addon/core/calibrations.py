@@ -73,6 +73,17 @@ KINECT_V1_BURRUS = Calibration(
 #: Nominal Kinect v1 color intrinsics (ROS/TUM default); depth registered to color shares them.
 KINECT_V1_NOMINAL_RGB = Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height=480)
 
+#: The TUM RGB-D benchmark's three Kinect v1 units (sequences ``freiburg1``-``3``): color intrinsics at 640x480;
+#: the dataset registers depth to them. fr1's values are from memory in the technical notes (§5.2), fr2's and
+#: fr3's verified.
+KINECT_V1_TUM = {
+    "fr1": Intrinsics(fx=517.3, fy=516.5, cx=318.6, cy=255.3, width=640, height=480,
+                      distortion=(0.2624, -0.9531, -0.0054, 0.0026, 1.1633)),
+    "fr2": Intrinsics(fx=520.9, fy=521.0, cx=325.1, cy=249.7, width=640, height=480,
+                      distortion=(0.2312, -0.7849, -0.0033, -0.0001, 0.9172)),
+    "fr3": Intrinsics(fx=535.4, fy=539.2, cx=320.1, cy=247.6, width=640, height=480),
+}
+
 _V1_DEPTH = _centred(KINECT_V1_SDK_DEPTH_F, 640, 480)
 
 #: The Kinect v1 table: (driver, depth (w, h), color (w, h)) -> Calibration.

@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 from . import user_files
-from .calibrations import KINECT_V1_BURRUS, nominal_calibration
+from .calibrations import KINECT_V1_BURRUS, KINECT_V1_TUM, nominal_calibration
 from .camera import project_points
 from .capture import (MAX_IMAGE_SIDE, Calibration, Capture, Face, Intrinsics, Joints,
                       joints_from_kinect_skeleton_space, validate_capture)
@@ -51,15 +51,8 @@ from .errors import HumanModelError
 #: ``KINECT_V1_BURRUS`` (from :mod:`.calibrations`) is the default for fakenect recordings, whose depth is
 #: not registered to color.
 
-#: TUM RGB-D color cameras (Kinect v1), 640x480; depth is registered to them.
-#: fr1's values are from memory in the technical notes (§5.2), fr2's and fr3's verified.
-TUM_CAMERAS = {
-    "fr1": Intrinsics(fx=517.3, fy=516.5, cx=318.6, cy=255.3, width=640, height=480,
-                      distortion=(0.2624, -0.9531, -0.0054, 0.0026, 1.1633)),
-    "fr2": Intrinsics(fx=520.9, fy=521.0, cx=325.1, cy=249.7, width=640, height=480,
-                      distortion=(0.2312, -0.7849, -0.0033, -0.0001, 0.9172)),
-    "fr3": Intrinsics(fx=535.4, fy=539.2, cx=320.1, cy=247.6, width=640, height=480),
-}
+#: TUM RGB-D color cameras (Kinect v1), 640x480, depth registered to them: ``calibrations.KINECT_V1_TUM``.
+TUM_CAMERAS = KINECT_V1_TUM
 
 #: TUM depth PNG units per metre: depth[m] = value / 5000.
 TUM_DEPTH_SCALE = 5000.0
