@@ -46,6 +46,15 @@ def _status(context, text: str) -> None:
     st.refusal = ""
 
 
+def _finished(op, context, warnings, status: str | None = None) -> set:
+    """A success: each warning reported, the status line set when given, ``{'FINISHED'}``."""
+    for w in warnings:
+        op.report({"WARNING"}, w)
+    if status is not None:
+        _status(context, status)
+    return {"FINISHED"}
+
+
 def _unexpected(op, context, what: str, err: Exception) -> set:
     log.exception("%s failed", what)
     return _fail(op, context, f"Unexpected error while {what}: {type(err).__name__}: {err} (see the console)")
@@ -157,9 +166,7 @@ class HUMANMODEL_OT_load_sample(bpy.types.Operator):
         except Exception as err:
             return _cancel(self, context, "loading the sample capture", err)
         _set_capture(context, capture, warnings, str(captures.SAMPLE_CAPTURE))
-        for w in warnings:
-            self.report({"WARNING"}, w)
-        return {"FINISHED"}
+        return _finished(self, context, warnings)
 
 
 class HUMANMODEL_OT_import_capture(bpy.types.Operator):
@@ -187,9 +194,7 @@ class HUMANMODEL_OT_import_capture(bpy.types.Operator):
         except Exception as err:
             return _unexpected(self, context, f"importing {folder}", err)
         _set_capture(context, capture, warnings, str(folder))
-        for w in warnings:
-            self.report({"WARNING"}, w)
-        return {"FINISHED"}
+        return _finished(self, context, warnings)
 
 
 _discovered: list = []  # [(time, devices)]: the panel redraws often, USB discovery is not free
@@ -400,9 +405,7 @@ Nothing in the scene changes until the result is complete; Apply to Template wri
     def _complete(self, context, result, images=None) -> set:
         _store_result(context, self._template, result, images)
         runtime.state(context.scene).template_warnings = list(self._warnings)
-        for w in [*self._warnings, *result.warnings]:
-            self.report({"WARNING"}, w)
-        return {"FINISHED"}
+        return _finished(self, context, [*self._warnings, *result.warnings])
 
     def execute(self, context):
         """Synchronous: background mode and scripts."""
@@ -525,11 +528,8 @@ stale data) and keep the result in the panel"""
         if errors:
             return _fail(self, context, f"The template cannot serve: {errors[0]}")
         warnings = [text for level, text in rows if level == user_template.CHECK_WARNING]
-        for w in warnings:
-            self.report({"WARNING"}, w)
-        _status(context, f"Template checked: {body.name} can serve"
+        return _finished(self, context, warnings, f"Template checked: {body.name} can serve"
                          + (f" ({len(warnings)} warnings)" if warnings else ""))
-        return {"FINISHED"}
 
 
 class HUMANMODEL_OT_clear_template_cache(bpy.types.Operator):
@@ -635,10 +635,7 @@ Weights, UVs, materials, modifiers and custom properties are kept; a shape key k
             warnings = model_io.write_apply(plan)
         except Exception as err:
             return _cancel(self, context, "applying the result", err)
-        for w in warnings:
-            self.report({"WARNING"}, w)
-        _status(context, f"Applied to {scene_template.body.name}")
-        return {"FINISHED"}
+        return _finished(self, context, warnings, f"Applied to {scene_template.body.name}")
 
 
 class HUMANMODEL_OT_reset(bpy.types.Operator):
@@ -657,10 +654,7 @@ class HUMANMODEL_OT_reset(bpy.types.Operator):
             warnings = model_io.reset_model(body, user_template.armature_of(body), context.view_layer)
         except Exception as err:
             return _cancel(self, context, "resetting the template", err)
-        for w in warnings:
-            self.report({"WARNING"}, w)
-        _status(context, f"{body.name} reset to the template")
-        return {"FINISHED"}
+        return _finished(self, context, warnings, f"{body.name} reset to the template")
 
 
 class HUMANMODEL_OT_reset_params(bpy.types.Operator):
