@@ -15,8 +15,10 @@ from ..core.pipeline import PipelineParams
 from ..core.reshaping import ReshapeParams
 from ..core.segmentation import SegmentationParams
 from ..core.silhouette import SilhouetteParams
+from ..core.texture import TextureParams
 
 _S, _G, _M, _R, _P = SilhouetteParams(), SegmentationParams(), MatchingParams(), ReshapeParams(), PipelineParams()
+_T = TextureParams()
 
 #: Advanced property -> (dataclass path in PipelineParams, field).
 PARAM_FIELDS = {
@@ -39,6 +41,10 @@ PARAM_FIELDS = {
     "contour_joints": ("reshape", "contour_joints"),
     "limb_guide": ("reshape", "limb_guide"),
     "depth_joints": ("reshape", "depth_joints"),
+    "texture_retouch": ("texture", "retouch"),
+    "texture_margin_px": ("texture", "margin_px"),
+    "texture_min_cos": ("texture", "min_cos"),
+    "texture_mirror_fill": ("texture", "mirror_fill"),
     "texture_size": ("", "texture_size"),
     "seed": ("", "seed"),
 }
@@ -95,6 +101,19 @@ class HumanModelParams(bpy.types.PropertyGroup):
         name="Joint Depth From Image", default=_R.depth_joints,
         description="Re-measure the shoulders', knees' and ankles' depth on the depth image (needs the "
                     "capture's body mask) instead of trusting the skeleton's")
+    texture_retouch: bpy.props.BoolProperty(
+        name="Retouch Texture", default=_T.retouch,
+        description="Keep the texture's samples inside the person (Fig. 6.8); off: the plain projection")
+    texture_margin_px: bpy.props.IntProperty(
+        name="Retouch Margin", default=_T.margin_px, min=0, max=20,
+        description="The person region is eroded by this many pixels before samples are moved into it")
+    texture_min_cos: bpy.props.FloatProperty(
+        name="Grazing Limit", default=_T.min_cos, min=-1.0, max=0.99,
+        description="Smallest cosine between the surface and the view for a texel to count as seen")
+    texture_mirror_fill: bpy.props.BoolProperty(
+        name="Mirror Unseen Texture", default=_T.mirror_fill,
+        description="Fill the unseen back with the front's mirrored colours of the same body part (not the "
+                    "head); off: every unseen texel by pull-push")
     texture_size: bpy.props.IntProperty(name="Texture Size", default=_P.texture_size, min=64, max=8192)
     seed: bpy.props.IntProperty(name="Seed", default=_P.seed, min=0)
 
@@ -116,7 +135,8 @@ class HumanModelParams(bpy.types.PropertyGroup):
         seg = dataclasses.replace(params.reshape.segmentation, **groups["reshape.segmentation"])
         match = dataclasses.replace(params.reshape.matching, **groups["reshape.matching"])
         reshape = dataclasses.replace(params.reshape, segmentation=seg, matching=match, **groups["reshape"])
-        return dataclasses.replace(params, silhouette=sil, reshape=reshape, **groups[""])
+        tex = dataclasses.replace(params.texture, **groups["texture"])
+        return dataclasses.replace(params, silhouette=sil, reshape=reshape, texture=tex, **groups[""])
 
 
 def _default(path: str, field: str):

@@ -34,7 +34,7 @@ from . import reshaping
 from .reshaping import ReshapeParams, ReshapeResult, template_encoding
 from .rough_mask import check_person_in_color_view
 from .silhouette import Silhouette, SilhouetteParams, extract_silhouette, rough_silhouette
-from .texture import TextureResult, bake_side, make_texture, uv_layout
+from .texture import TextureParams, TextureResult, bake_side, make_texture, uv_layout
 from .template import SHIPPED_ANCHORS, SHIPPED_TEMPLATE, Template, evaluate_bone_rules, load_template
 from .work_budget import WorkBudget, working_capture
 
@@ -81,10 +81,14 @@ class PipelineParams:
     true 0.024-0.029 on evaluation-generator participants, and +34 mm signed
     on the evaluation bench), so it is kept for study until a better estimate
     of that error exists.
+
+    ``texture``: the texture stage's options (retouching, fill, visibility);
+    ``texture_size`` the atlas side it delivers.
     """
 
     silhouette: SilhouetteParams = SilhouetteParams()
     reshape: ReshapeParams = ReshapeParams()
+    texture: TextureParams = TextureParams()
     texture_size: int = 2048
     seed: int = 0
     pose: PoseParams = PoseParams()
@@ -205,7 +209,7 @@ def prepare_template(template: Template | None = None, *, cache_dir: str | pathl
     cache_dir = None if cache_dir is None else pathlib.Path(cache_dir)
     if texture_layout:  # at the side a Kinect v1 color image (640×480) is baked at
         uv_layout(template.face_vertex_counts, template.face_vertices, template.face_uvs,
-                  size=bake_side(params.texture_size, KINECT_V1_COLOR_SHAPE), cache_dir=cache_dir)
+                  size=bake_side(params.texture_size, KINECT_V1_COLOR_SHAPE, params.texture), cache_dir=cache_dir)
     try:
         measures = derive_measures(template)
     except HumanModelError:
@@ -387,7 +391,8 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     if texture:
         # without a matte (a given contour), the contour itself keeps samples inside the person
         tex = make_texture(template, result, capture, silhouette=silhouette, size=params.texture_size,
-                           contour=None if silhouette is not None else contour, cache_dir=prepared.cache_dir)
+                           params=params.texture, contour=None if silhouette is not None else contour,
+                           cache_dir=prepared.cache_dir)
     yield step("texture", t0)
 
     t0 = time.perf_counter()

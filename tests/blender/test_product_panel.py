@@ -66,7 +66,10 @@ def test_reset_parameters_restores_defaults(scene):
     params = scene.humanmodel.params
     params.trimap_window = 11
     params.sigma_c = 0.5
+    params.texture_retouch = False
+    params.texture_margin_px = 3
     assert params.to_params().silhouette.trimap_window == 11
+    assert not params.to_params().texture.retouch and params.to_params().texture.margin_px == 3
     assert bpy.ops.humanmodel.reset_params() == {"FINISHED"}
     assert params.to_params() == PipelineParams()
 
