@@ -20,14 +20,15 @@ from __future__ import annotations
 import dataclasses
 import pathlib
 import time
-from typing import Callable, Generator, Optional
+from typing import TYPE_CHECKING, Callable, Generator, Optional
 
 import numpy as np
 
 from .anchors import Anchors, anchors_for
 from .capture import Capture, rescale_pixels
 from .errors import HumanModelError
-from .measurements import camera_stretch, derive_measures, measure_body, model_at_size
+from .mean_value import Encoding
+from .measurements import BodyMeasures, camera_stretch, derive_measures, measure_body, model_at_size
 from .plausibility import PlausibilityParams, check_capture
 from .pose import PoseParams, match_pose, template_pose_ranges
 from . import reshaping
@@ -37,6 +38,9 @@ from .silhouette import Silhouette, SilhouetteParams, extract_silhouette, rough_
 from .texture import TextureParams, TextureResult, bake_side, make_texture, uv_layout
 from .template import SHIPPED_ANCHORS, SHIPPED_TEMPLATE, Template, evaluate_bone_rules, load_template
 from .work_budget import WorkBudget, working_capture
+
+if TYPE_CHECKING:  # imported where it is used: only the shipped template has one
+    from .body_prior import ShapeSpace
 
 #: Stage names in order, with the status text shown while each runs.
 STAGES = (
@@ -175,10 +179,10 @@ class PreparedTemplate:
 
     template: Template
     anchors: Anchors
-    encoding: object
+    encoding: Encoding
     cache_dir: Optional[pathlib.Path] = None
-    measures: object = None
-    shape_space: object = None
+    measures: Optional[BodyMeasures] = None
+    shape_space: Optional[ShapeSpace] = None
 
 
 def prepare_template(template: Template | None = None, *, cache_dir: str | pathlib.Path | None = None,
