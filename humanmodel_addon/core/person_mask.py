@@ -23,7 +23,7 @@ from typing import Optional
 import cv2
 import numpy as np
 
-from .camera import project_points
+from .camera import back_project, project_points
 from .capture import Capture
 from .errors import HumanModelError
 
@@ -85,10 +85,11 @@ class PersonMaskParams:
     min_relief_m: float = 0.02
 
 
-def _points(depth_m: np.ndarray, fx, fy, cx, cy) -> np.ndarray:
+def _points(depth_m: np.ndarray, k) -> np.ndarray:
+    """(h, w, 3) float64: every depth pixel back-projected (camera.back_project, the depth camera's pinhole)."""
     h, w = depth_m.shape
     xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    return np.stack([(xs - cx) * depth_m / fx, (ys - cy) * depth_m / fy, depth_m], axis=-1)
+    return back_project(np.column_stack([xs.ravel(), ys.ravel()]), depth_m.ravel(), k.matrix()).reshape(h, w, 3)
 
 
 def floor_plane(points: np.ndarray, valid: np.ndarray, params: PersonMaskParams) -> tuple | None:
@@ -246,7 +247,7 @@ def find_regions(capture: Capture, *, params: PersonMaskParams = PersonMaskParam
     z = capture.depth.astype(np.float64) / 1000.0
     lo, hi = params.depth_range_m
     valid = (z >= lo) & (z <= hi)
-    pts = _points(z, k.fx, k.fy, k.cx, k.cy)
+    pts = _points(z, k)
     plane = floor_plane(pts, valid, params)
     if plane is not None:
         n, d = plane

@@ -27,6 +27,7 @@ from ..calibrations import KINECT_V1_BURRUS
 from ..camera import back_project, project_points
 from ..capture import Calibration, Capture, Intrinsics
 from ..capture_folder import calibration_from_json
+from ..rough_mask import map_depth_to_color
 from .truth import Truth
 
 #: Image size of both Kinect v1 streams used here.
@@ -138,31 +139,6 @@ def template_to_camera(points: np.ndarray, placement: CameraPlacement) -> np.nda
     return (np.asarray(points, np.float64) - np.asarray(placement.position, np.float64)) @ r.T
 
 
-def depth_to_color_pixels(depth_mm: np.ndarray, cal: Calibration) -> np.ndarray:
-    """Map every depth pixel to the color image with a calibration (the SDK's mapping function).
-
-    Parameters
-    ----------
-    depth_mm : (h, w) uint16
-        Millimetres, 0 = no data.
-    cal : Calibration
-
-    Returns
-    -------
-    (h, w, 2) float64
-        (x, y) color pixels; NaN where there is no depth.
-    """
-    h, w = depth_mm.shape
-    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
-    z = depth_mm.astype(np.float64) / 1000.0
-    p = back_project(np.stack([xs.ravel(), ys.ravel()], axis=1), z.ravel(), cal.depth.matrix())
-    pc = p @ cal.rotation.T + cal.translation
-    with np.errstate(divide="ignore", invalid="ignore"):
-        uv = project_points(pc, cal.color.matrix()).reshape(h, w, 2)
-    uv[depth_mm == 0] = np.nan
-    return uv
-
-
 @dataclasses.dataclass(frozen=True)
 class CameraView:
     """Where the sensor stands for one capture, and the body seen from it.
@@ -244,7 +220,7 @@ def measure_misregistration(capture: Capture, truth: Truth) -> dict:
 
     Every body-mask depth pixel is mapped to the color image with the
     capture's (reported) calibration and the SDK-style mapping
-    (:func:`depth_to_color_pixels`). Per color row, the
+    (``rough_mask.map_depth_to_color``). Per color row, the
     leftmost and rightmost mapped columns are compared with the leftmost and
     rightmost columns of the true silhouette (``alpha >= 0.5``).
 
@@ -255,8 +231,7 @@ def measure_misregistration(capture: Capture, truth: Truth) -> dict:
         left and right outer edges (positive = shifted right, as in Fig. 5.4);
         ``rows``: rows compared.
     """
-    uv = depth_to_color_pixels(np.where(capture.body_index, capture.depth, 0).astype(np.uint16),
-                               capture.calibration)
+    uv, _ = map_depth_to_color(capture)
     pts = uv[capture.body_index & (capture.depth > 0)]
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     H, W = truth.alpha.shape
@@ -296,9 +271,8 @@ def as_reported_camera(points_color: np.ndarray, truth: Truth, capture: Capture)
         Points in the TRUE color camera frame (e.g. ``truth.vertices_camera``).
     """
     p = np.asarray(points_color, np.float64)
-    uv = p @ rendering_calibration(truth).color.matrix().T
-    ray = (uv / uv[:, 2:3]) @ np.linalg.inv(capture.calibration.color.matrix()).T
-    return ray * p[:, 2:3]
+    xy = project_points(p, rendering_calibration(truth).color.matrix())
+    return back_project(xy, p[:, 2], capture.calibration.color.matrix())
 
 
 def true_joints_as_reported(truth: Truth, capture: Capture) -> np.ndarray:
