@@ -127,6 +127,32 @@ def project_points(points_cam: np.ndarray, matrix: np.ndarray, distortion=None) 
         return np.column_stack([matrix[0, 0] * p[:, 0] / z + matrix[0, 2], matrix[1, 1] * p[:, 1] / z + matrix[1, 2]])
 
 
+def project_columns_float32(x: np.ndarray, y: np.ndarray, z: np.ndarray, matrix: np.ndarray,
+                            distortion) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`project_points` in float32 for many points given as columns (the texture bake's texels).
+
+    Parameters
+    ----------
+    x, y, z : (N,) float32
+        Camera-frame coordinates, metres; ``z`` positive.
+    matrix : (3, 3) float64
+    distortion : (k,) float64
+        With any non-zero coefficient the points go through :func:`project_points` (OpenCV).
+
+    Returns
+    -------
+    x, y : (N,) float32
+        Pixels.
+    """
+    distortion = np.asarray(distortion, np.float64)
+    if np.any(distortion != 0):
+        xy = project_points(np.column_stack([x, y, z]), matrix, distortion).astype(np.float32)
+        return xy[:, 0].copy(), xy[:, 1].copy()
+    inv = np.float32(1.0) / z
+    return (x * inv * np.float32(matrix[0, 0]) + np.float32(matrix[0, 2]),
+            y * inv * np.float32(matrix[1, 1]) + np.float32(matrix[1, 2]))
+
+
 def back_project(xy: np.ndarray, z: np.ndarray, matrix: np.ndarray, distortion=None) -> np.ndarray:
     """Pixels at given camera depths to camera-frame points (undoing the lens distortion): the inverse
     of :func:`project_points`.

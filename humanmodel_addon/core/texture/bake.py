@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
-from ..camera import pixels_to_uv, project_points
+from ..camera import pixels_to_uv, project_columns_float32, project_points
 from ..errors import HumanModelError
 from ..mesh import vertex_normals
 from ..raster import quads_to_triangles, rasterize
@@ -146,20 +146,6 @@ class TextureResult:
 
 # --------------------------------------------------------------------------------------------------
 # camera helpers
-
-def _project32(x: np.ndarray, y: np.ndarray, z: np.ndarray, matrix: np.ndarray,
-               distortion: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Float32 projection of many camera points given as columns (the texels): pixel x, y (N,) float32.
-
-    ``z`` is positive (texel points interpolate vertices in front of the camera).
-    """
-    if np.any(distortion != 0):
-        xy = project_points(np.column_stack([x, y, z]), matrix, distortion).astype(np.float32)
-        return xy[:, 0].copy(), xy[:, 1].copy()
-    inv = np.float32(1.0) / z
-    return (x * inv * np.float32(matrix[0, 0]) + np.float32(matrix[0, 2]),
-            y * inv * np.float32(matrix[1, 1]) + np.float32(matrix[1, 2]))
-
 
 def _pixel_index(x: np.ndarray, y: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
     """Flat index ``y * W + x`` of the pixel nearest to each sample (clamped) and whether it lies in the image."""
@@ -375,7 +361,7 @@ def bake_texture(vertices_camera: np.ndarray, face_vertex_counts: np.ndarray, fa
     px, py, pz, nx, ny, nz = (interp @ c for c in cols)
     # cos of the viewing angle: the normal against the direction to the camera.
     cos_t = -(nx * px + ny * py + nz * pz) / np.sqrt((nx * nx + ny * ny + nz * nz) * (px * px + py * py + pz * pz))
-    tx, ty = _project32(px, py, pz, K, dist)
+    tx, ty = project_columns_float32(px, py, pz, K, dist)
     tpix, tin = _pixel_index(tx, ty, W, H)
     tol_t = np.float32(params.depth_tolerance_m) + np.float32(params.slope_px / K[0, 0]) * pz / np.maximum(
         np.abs(cos_t), np.float32(0.1))
