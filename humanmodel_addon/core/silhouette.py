@@ -139,8 +139,8 @@ class SilhouetteParams:
         / 0.434 px on seed 3 with larger gaps at 0.03.
     refine_eps, refine_iterations
         Window-covariance regulariser of the Laplacian (colours 0..1) and
-        conjugate-gradient steps (30 is within 3e-3 mean alpha of the exact solution, 60
-        within 4e-4; tuning seed 5: mean Diff 0.290 px at 60, 0.291 px at 30).
+        conjugate-gradient steps (60 is within 4e-4 mean alpha of the exact solution, 30 within
+        3e-3; tuning seeds 3 and 5: mean Diff 0.390 and 0.290 px at 60, 0.399 and 0.291 px at 30).
     hand_grow_m, hand_grow_tolerance_m : float
         Within ``end_region_m`` of each hand joint, the rough mask grows by up
         to ``hand_grow_m`` (metres at the person) over pixels whose registered
@@ -194,7 +194,7 @@ class SilhouetteParams:
     refine_weight: float = 0.1
     refine_cost_scale: float = 0.0235
     refine_eps: float = 1e-6
-    refine_iterations: int = 30
+    refine_iterations: int = 60
     hand_grow_m: float = 0.05
     hand_grow_tolerance_m: float = 0.05
     hand_floor_core_px: int = 1
