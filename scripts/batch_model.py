@@ -178,6 +178,8 @@ def _run(args, out: pathlib.Path) -> tuple:
                 for row in runner:
                     rows.append(row)
                     bar.message(f"[batch] {_capture_line(row)}")
+                    for warning in row.get("warnings") or []:  # the pipeline's, about this capture
+                        bar.message(f"[batch]   warning: {warning}")
                     for line in noteworthy(row.get("blender_log") or []):  # all of it is in results.json
                         if line not in shown:  # the same exporter warning for every capture: once
                             shown.add(line)

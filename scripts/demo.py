@@ -38,9 +38,11 @@ def main(argv=None) -> int:
     m = json.loads((args.out / "metrics.json").read_text())
     print("[demo] ---- summary ----")
     print(f"[demo] model: {m['vertices']} vertices, {m['bones']} bones, texture {m['texture']}")
+    width = max([len("pipeline"), *map(len, m["timings_s"])])
     for stage, secs in m["timings_s"].items():
-        print(f"[demo]   {stage:<10s} {secs:6.2f} s")
-    print(f"[demo]   pipeline   {m['total_s']:6.2f} s; whole demo {wall:.1f} s (Blender start, save, exports)")
+        print(f"[demo]   {stage:<{width}s} {secs:6.2f} s")
+    print(f"[demo]   {'pipeline':<{width}s} {m['total_s']:6.2f} s; whole demo {wall:.1f} s (Blender start, save, "
+          "exports)")
     truth = m.get("truth", {})
     for key, label, unit, scale in (("silhouette_contour_diff_px", "silhouette contour Diff", "px", 1.0),
                                     ("model_contour_diff_px", "model contour Diff", "px", 1.0),

@@ -29,7 +29,7 @@ import dataclasses
 
 import numpy as np
 
-from .body_parts import PART_JOINTS
+from .body_parts import PART_JOINTS, PART_LABELS
 from .camera import back_project, project_points
 from .errors import HumanModelError
 from .skeleton import JOINT_NAMES
@@ -146,7 +146,7 @@ def _tip_direction(part: str, outline: np.ndarray, segmentation) -> np.ndarray:
     d = outline.mean(axis=0) - cut
     n = np.linalg.norm(d)
     if n < 1e-9:
-        raise HumanModelError(f"the {part.replace('_', ' ')} outline has no direction")
+        raise HumanModelError(f"the {PART_LABELS[part]}'s outline has no direction")
     return d / n
 
 
@@ -202,7 +202,7 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         if vids is None or len(vids) == 0:
             continue
         if len(outline) < 3:
-            warnings.append(f"the {part.replace('_', ' ')} is not on the contour; its joints stay the skeleton's")
+            warnings.append(f"the {PART_LABELS[part]} is not on the contour; its joints stay the skeleton's")
             continue
         z = float(np.median(placed_cam[vids, 2]))
         px_per_m = intrinsics.fx / z
@@ -220,12 +220,12 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         if part.startswith("hand") and _hand_cut(outline, part_xy, d, segmentation, part,
                                                   project_points(tj[ir][None], K, intrinsics.distortion)[0],
                                                   params.cut_hand_ratio):
-            warnings.append(f"the {part.replace('_', ' ')} outline is cut short; the hand stays at its wrist "
-                            "along its length")
+            warnings.append(f"the {PART_LABELS[part]}'s outline is cut short, so the model's {PART_LABELS[part]} "
+                            "keeps the template's length from the wrist")
             along = 0.0
         shift_px = along * d + (c_mid - t_mid) * e
         if np.linalg.norm(shift_px) > params.max_shift_m * px_per_m:
-            warnings.append(f"the {part.replace('_', ' ')} outline is {np.linalg.norm(shift_px) / px_per_m:.2f} m "
+            warnings.append(f"the {PART_LABELS[part]}'s outline is {np.linalg.norm(shift_px) / px_per_m:.2f} m "
                             "from the placed template's; its joints stay the skeleton's")
             continue
         depth_from = [JOINT_NAMES.index(n) for n in PART_DEPTH_JOINTS[part]]

@@ -6,7 +6,8 @@
   ``LocalCluster`` of worker processes, one thread each; the prepared template scattered to every worker once.
 * :func:`run_here` -- the same tasks one after another in this process (``--workers 0``; the fault-injection
   tests monkeypatch it).
-* Both retry a failed capture once, then report it; the other captures go on.
+* Both retry a failed capture once (not one the pipeline refused: its capture is refused again), then report it;
+  the other captures go on.
 * :class:`ProgressBar` and :func:`write_results` (``results.csv``, ``results.json``).
 """
 from __future__ import annotations
@@ -106,6 +107,8 @@ def run_here(jobs, shared, *, retries: int = 1):
                 row = model_capture(job, shared)
             except Exception as err:  # one capture's failure never stops the others
                 row = failed_row(job, err, attempt)
+                if isinstance(err, HumanModelError):
+                    break  # a refusal about the capture: the same capture is refused again
                 continue
             row["attempts"] = attempt
             break
@@ -207,7 +210,8 @@ def run_on_client(client, jobs, shared, *, retries: int = 1, shares: list | None
 
     The prepared template goes to every worker first (:func:`share_template`, unless ``shares`` says it is
     there already); a task that raised is submitted again up to ``retries`` times, one whose worker died once
-    more, then reported.
+    more, then reported; a refusal about the capture itself (``HumanModelError``: a corrupt file, a person out of
+    pose) is reported at once, since the same capture is refused again.
     """
     from dask.distributed import as_completed
 
@@ -246,7 +250,7 @@ def run_on_client(client, jobs, shared, *, retries: int = 1, shares: list | None
             # it ran and the one queued behind it, and a worker the nanny restarted can go down with its first
             # capture on a machine short of memory; a capture whose workers keep dying is reported.
             died = type(err).__name__ == "KilledWorker"
-            if attempts[i] <= retries + (1 if died else 0):
+            if not isinstance(err, HumanModelError) and attempts[i] <= retries + (1 if died else 0):
                 done.add(submit(i))
                 continue
             row = failed_row(jobs[i], err, attempts[i])

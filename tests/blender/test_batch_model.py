@@ -122,8 +122,10 @@ def test_cluster_writes_the_five_and_reports_the_corrupt_one(cluster_run, six):
     rows = {pathlib.Path(r["capture"]).name + ":" + pathlib.Path(r["folder"]).name: r
             for r in json.loads((out / "results.json").read_text())["captures"]}
     bad = rows["p5:p5"]
-    # retried once; once more when the worker killed mid-run had it queued (a worker's death is not its failure)
-    assert bad["status"] == "failed" and "color.png" in bad["reason"] and bad["attempts"] in (2, 3)
+    # a refusal about the capture is not retried (the same file is refused again); once more only when the worker
+    # killed mid-run had it queued (a worker's death is not its failure)
+    assert bad["status"] == "failed" and "color.png" in bad["reason"] and bad["attempts"] in (1, 2)
+    assert "warning:" in log or all(not r.get("warnings") for r in rows.values())  # the pipeline's, on the terminal
     good = [r for r in rows.values() if r["status"] == "modelled"]
     assert len(good) == 5
     for r in good:
