@@ -84,7 +84,7 @@ def test_a_part_too_far_from_its_outline_keeps_the_sensor_joint(prepared, scene)
     moved[vids, 0] += 0.3  # the placed hand 30 cm away from the outline
     fit = fit_contour_joints(moved, prepared.anchors.end_sets, joints, joints, seg, k)
     assert "hand_l" not in fit.part_shifts
-    assert any("hand l" in w for w in fit.warnings)
+    assert any("left hand" in w and "from the placed template" in w for w in fit.warnings)
     i = JOINT_NAMES.index("WristLeft")
     np.testing.assert_array_equal(fit.joints_cam[i], joints[i])
 
@@ -153,7 +153,7 @@ def test_a_hand_cut_short_by_the_silhouette_stays_at_its_wrist_along_its_length(
     fit = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k)
     naive = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k,
                                params=ContourJointsParams(cut_hand_ratio=0.0))
-    assert any("hand l" in w and "cut short" in w for w in fit.warnings), fit.warnings
+    assert any("left hand" in w and "cut short" in w for w in fit.warnings), fit.warnings
     px = 2.5 / k.fx
     assert np.linalg.norm(fit.part_shifts["hand_l"]) < 1.5 * px, np.linalg.norm(fit.part_shifts["hand_l"]) / px
     # without the rule the hand is pulled back into the cut by what the silhouette lost
