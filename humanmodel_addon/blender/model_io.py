@@ -312,7 +312,7 @@ def sized_result(body: bpy.types.Object, rig: bpy.types.Object, scene_template, 
     template_to_armature = np.linalg.inv(armature_io.armature_to_body(body, rig)) @ m
     return model_at_size(scene_template.template, fitted, result.scale, feet=foot_vertices(scene_template.template),
                          keep_template_size=keep_template_size, body_to_floor=template_to_armature,
-                         stretch=getattr(result, "stretch", None))
+                         stretch=result.stretch)
 
 
 def plan_apply(body: bpy.types.Object, rig: bpy.types.Object, scene_template, result, capture,

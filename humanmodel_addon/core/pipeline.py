@@ -185,6 +185,14 @@ class PreparedTemplate:
     shape_space: Optional[ShapeSpace] = None
 
 
+def prepared_uv_layout(template: Template, params: PipelineParams, cache_dir=None):
+    """The template's UV layout raster at the side the texture stage bakes a Kinect v1 color image (640×480) at
+    (``texture.bake_side`` of ``params``), from the cache folder or made and cached there."""
+    return uv_layout(template.face_vertex_counts, template.face_vertices, template.face_uvs,
+                     size=bake_side(params.texture_size, KINECT_V1_COLOR_SHAPE, params.texture),
+                     cache_dir=None if cache_dir is None else pathlib.Path(cache_dir))
+
+
 def prepare_template(template: Template | None = None, *, cache_dir: str | pathlib.Path | None = None,
                      anchors_path: str | pathlib.Path | None = None,
                      params: PipelineParams = PipelineParams(), texture_layout: bool = True) -> PreparedTemplate:
@@ -211,9 +219,8 @@ def prepare_template(template: Template | None = None, *, cache_dir: str | pathl
         shape_space = shipped_shape_space(template)
     encoding = template_encoding(template, anchors, cache_dir=cache_dir, params=params.reshape.mean_value)
     cache_dir = None if cache_dir is None else pathlib.Path(cache_dir)
-    if texture_layout:  # at the side a Kinect v1 color image (640×480) is baked at
-        uv_layout(template.face_vertex_counts, template.face_vertices, template.face_uvs,
-                  size=bake_side(params.texture_size, KINECT_V1_COLOR_SHAPE, params.texture), cache_dir=cache_dir)
+    if texture_layout:
+        prepared_uv_layout(template, params, cache_dir)
     try:
         measures = derive_measures(template)
     except HumanModelError:

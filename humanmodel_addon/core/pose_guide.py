@@ -18,7 +18,7 @@ import numpy as np
 from .camera import FRONT_VIEW_ROTATION, project_points
 from .capture import Intrinsics
 from .errors import HumanModelError
-from .raster import quads_to_triangles, rasterize
+from .raster import coverage, quads_to_triangles
 from .template import Template
 
 
@@ -75,5 +75,5 @@ def guide_mask(template: Template, color: Intrinsics, params: GuideParams = Guid
         raise HumanModelError("the guide template is behind the sensor; check the distance and tilt")
     xy = project_points(p, color.matrix())
     tris = quads_to_triangles(template.face_vertex_counts, template.face_vertices)
-    raster = rasterize(xy, p[:, 2], tris, width=color.width, height=color.height, supersample=params.supersample)
-    return raster.coverage().astype(np.float32)
+    return coverage(xy, p[:, 2], tris, width=color.width, height=color.height,
+                    supersample=params.supersample).astype(np.float32)

@@ -304,8 +304,6 @@ def _joints_in_color(capture: Capture, shift_line: tuple = (0.0, 0.0)) -> dict:
     ``shift_line`` ``(a, b)``: the rough mask's leftward shift ``a + b x``, applied to the joints too so they
     meet the shifted mask.
     """
-    from .camera import depth_points_to_color
-
     joints, cal = capture.joints, capture.calibration
     if joints is None or cal is None:
         return {}

@@ -91,23 +91,6 @@ def _normals(v: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]])
 
 
-def flipped_faces(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """(T,) bool: triangles whose normal turned against the rest mesh's (degenerate rest triangles never count)."""
-    n0, n1 = _normals(np.asarray(rest, np.float64), triangles), _normals(np.asarray(deformed, np.float64), triangles)
-    big = np.linalg.norm(n0, axis=1) > 1e-12
-    return big & (np.einsum("ij,ij->i", n0, n1) < 0)
-
-
-def edge_ratios(rest: np.ndarray, deformed: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    """(E,) edge-length ratio deformed / rest over the median ratio (NaN for zero-length rest edges)."""
-    l0 = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
-    l1 = np.linalg.norm(deformed[edges[:, 0]] - deformed[edges[:, 1]], axis=1)
-    ratio = np.full(len(edges), np.nan)
-    ok = l0 > 1e-9
-    ratio[ok] = l1[ok] / l0[ok]
-    return ratio / np.nanmedian(ratio)
-
-
 def regularity(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
                edges: np.ndarray | None = None) -> tuple[float, int]:
     """(largest edge-length ratio deformed / rest over the median ratio, faces turned inside out).
@@ -117,7 +100,8 @@ def regularity(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
     """
     rest, deformed = np.asarray(rest, np.float64), np.asarray(deformed, np.float64)
     edges = unique_edges(triangles) if edges is None else edges
-    return float(np.nanmax(edge_ratios(rest, deformed, edges))), int(flipped_faces(rest, deformed, triangles).sum())
+    flipped, ratio = _Measure(rest, triangles, edges)(deformed)
+    return float(np.nanmax(ratio)), int(flipped.sum())
 
 
 class _Measure:
@@ -139,8 +123,9 @@ class _Measure:
         return flipped, ratio / np.nanmedian(ratio)
 
 
-def _bad_vertices(flipped: np.ndarray, ratio: np.ndarray, measure: _Measure, params: UntangleParams) -> np.ndarray:
-    bad = np.zeros(int(max(measure.triangles.max(), measure.edges.max())) + 1, bool)
+def _bad_vertices(flipped: np.ndarray, ratio: np.ndarray, measure: _Measure, params: UntangleParams,
+                  n_vertices: int) -> np.ndarray:
+    bad = np.zeros(n_vertices, bool)
     bad[measure.triangles[flipped].ravel()] = True
     with np.errstate(invalid="ignore"):
         wrong = (ratio > params.max_edge_ratio) | (ratio < params.min_edge_ratio)
@@ -254,7 +239,7 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
     measure, adjacency, laplacian = _rest_operators(rest, np.asarray(triangles, np.int64), len(v))
     flipped, ratio = measure(v)
     before = (float(np.nanmax(ratio)), int(flipped.sum()))
-    bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
+    bad = _bad_vertices(flipped, ratio, measure, params, len(v))
     patch = np.zeros(len(v), bool)
     mapped = np.zeros(len(v), bool)  # loose parts put wholly by one affine map
     rings = params.rings
@@ -278,7 +263,7 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
         d_p = spla.splu(rows[:, inside].tocsc()).solve(np.asarray(-(rows[:, outside] @ d[outside])))
         v[inside] = rest[inside] + d_p
         flipped, ratio = measure(v)
-        bad = _bad_vertices(flipped, ratio, measure, params)[:len(v)]
+        bad = _bad_vertices(flipped, ratio, measure, params, len(v))
         rings += params.rings
     return Untangled(vertices=v, smoothed=np.flatnonzero(patch | mapped), flipped_before=before[1],
                      flipped_after=int(flipped.sum()), edge_ratio_before=before[0],

@@ -95,9 +95,10 @@ def _accuracy_row(acc, med) -> dict:
             "median_ms_per_stroke": med * 1e3}
 
 
-def _evaluate(strokes, variant, counts=None, **kw):
+def _evaluate(strokes, variant, counts=None, correct=None, **kw):
     """Accuracy, median seconds per stroke, per-shape [correct, total]; ``counts`` collects
-    whether each stroke got the right number of corners (the issue 23 real-data criterion)."""
+    whether each stroke got the right number of corners (the issue 23 real-data criterion), ``correct`` whether
+    each stroke was segmented without error (for splits of the same run)."""
     matches, times = [], []
     per_shape = collections.defaultdict(lambda: [0, 0])
     for s in strokes:
@@ -109,6 +110,8 @@ def _evaluate(strokes, variant, counts=None, **kw):
         # Hand-drawn strokes: the tolerance along the designed path (see stroke_data.Stroke.arc).
         m = match_corners(s.points, found, s.corners, tolerance=DEFAULT_TOLERANCE, arc=s.arc)
         matches.append(m)
+        if correct is not None:
+            correct.append(m.correct)
         per_shape[s.shape][0] += int(m.correct)
         per_shape[s.shape][1] += 1
     return corner_accuracy(matches), float(np.median(times)), per_shape
@@ -195,9 +198,10 @@ def _jittered(rows: dict) -> str:
           + " (the 'as published' ablation row below is that IStraw on these sets).\n"]
     for label, _, seed, strokes in _hand_sets(JITTERED_SETS):
         table, aon, classes = [], {}, {}
+        ok = []  # IStraw's per-stroke result, split below by timestamps and size
         for v in VARIANTS:
             counts = []
-            acc, med, per_shape = _evaluate(strokes, v, counts)
+            acc, med, per_shape = _evaluate(strokes, v, counts, ok if v is C.Variant.ISTRAW else None)
             aon[v.value] = acc.all_or_nothing_accuracy
             rows[f"{label}/{v.value}"] = _accuracy_row(acc, med)
             rows[f"{label}/{v.value}"]["corner_count_accuracy"] = float(np.mean(counts))
@@ -205,18 +209,14 @@ def _jittered(rows: dict) -> str:
             table.append([v.value, acc.false_positives, acc.false_negatives, acc.false_strokes,
                           f"{acc.correct_corners_accuracy:.3f}", f"{acc.all_or_nothing_accuracy:.3f}",
                           f"{np.mean(counts):.3f}", f"{med * 1e3:.2f}"])
-        timed = [s for s in strokes if s.times is not None]
-        untimed = [s for s in strokes if s.times is None]
-        split = {}
-        for name, part in (("with_timestamps", timed), ("without_timestamps", untimed)):
-            if part:
-                split[name] = _evaluate(part, C.Variant.ISTRAW)[0].all_or_nothing_accuracy
+        ok = np.asarray(ok, bool)
+        timed = np.asarray([s.times is not None for s in strokes])
+        split = {name: float(ok[part].mean()) for name, part in (("with_timestamps", timed),
+                                                                  ("without_timestamps", ~timed)) if part.any()}
         rows[f"{label}/istraw_by_timestamps"] = split
-        by_size = {}
-        for name, (lo, hi) in SIZE_BANDS.items():
-            part = [s for s in strokes if lo <= float(np.linalg.norm(np.ptp(s.points, axis=0))) < hi]
-            if part:
-                by_size[name] = _evaluate(part, C.Variant.ISTRAW)[0].all_or_nothing_accuracy
+        diagonal = np.asarray([np.linalg.norm(np.ptp(s.points, axis=0)) for s in strokes])
+        by_size = {name: float(ok[(diagonal >= lo) & (diagonal < hi)].mean())
+                   for name, (lo, hi) in SIZE_BANDS.items() if np.any((diagonal >= lo) & (diagonal < hi))}
         rows[f"{label}/istraw_by_size"] = by_size
         per_class = {name: {"istraw": classes["istraw"][name], "shortstraw": classes["shortstraw"][name]}
                      for name in sorted(classes["istraw"])}

@@ -26,7 +26,7 @@ import uuid
 from humanmodel_addon.core.errors import HumanModelError
 
 from . import outputs
-from .task import Job, _one_line, model_capture, prepare_worker
+from .task import Job, WorkerSetupError, _one_line, model_capture, prepare_worker
 
 STATUSES = ("modelled", "skipped", "failed")
 
@@ -99,6 +99,12 @@ def reason(err: BaseException) -> str:
 # running
 
 
+def worth_retrying(err: BaseException) -> bool:
+    """False for a refusal about the capture itself (a ``HumanModelError``: a corrupt file, a person out of pose),
+    which the same capture meets again; True for anything else, a worker that cannot model among them."""
+    return isinstance(err, WorkerSetupError) or not isinstance(err, HumanModelError)
+
+
 def run_here(jobs, shared, *, retries: int = 1):
     """Model ``jobs`` one after another in this process; yields each finished row."""
     for job in jobs:
@@ -107,8 +113,8 @@ def run_here(jobs, shared, *, retries: int = 1):
                 row = model_capture(job, shared)
             except Exception as err:  # one capture's failure never stops the others
                 row = failed_row(job, err, attempt)
-                if isinstance(err, HumanModelError):
-                    break  # a refusal about the capture: the same capture is refused again
+                if not worth_retrying(err):
+                    break
                 continue
             row["attempts"] = attempt
             break
@@ -250,7 +256,7 @@ def run_on_client(client, jobs, shared, *, retries: int = 1, shares: list | None
             # it ran and the one queued behind it, and a worker the nanny restarted can go down with its first
             # capture on a machine short of memory; a capture whose workers keep dying is reported.
             died = type(err).__name__ == "KilledWorker"
-            if not isinstance(err, HumanModelError) and attempts[i] <= retries + (1 if died else 0):
+            if worth_retrying(err) and attempts[i] <= retries + (1 if died else 0):
                 done.add(submit(i))
                 continue
             row = failed_row(jobs[i], err, attempts[i])

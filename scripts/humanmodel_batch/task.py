@@ -164,18 +164,10 @@ def prepare_worker(shared: SharedTemplate, params=None) -> float:
     with _TASK_LOCK, blender_console([]):  # what bpy prints as it starts (its colour management) is not news
         undo_malloc_trim()
         import_bpy()
-        from humanmodel_addon.core.pipeline import KINECT_V1_COLOR_SHAPE, PipelineParams
-        from humanmodel_addon.core.texture import bake_side
-        from humanmodel_addon.core.texture.layout import uv_layout
+        from humanmodel_addon.core.pipeline import PipelineParams, prepared_uv_layout
 
-        prepared = shared.prepared
-        t = prepared.template
-        size = (params or PipelineParams()).texture_size
-        uv_layout(t.face_vertex_counts, t.face_vertices, t.face_uvs, size=bake_side(size, KINECT_V1_COLOR_SHAPE),
-                  cache_dir=prepared.cache_dir)
+        prepared_uv_layout(shared.prepared.template, params or PipelineParams(), shared.prepared.cache_dir)
     return time.perf_counter() - t0
-
-
 
 
 def model_capture(job: Job, shared: SharedTemplate) -> dict:
@@ -285,6 +277,10 @@ def _write_images(staging: pathlib.Path, result, capture) -> dict:
     return images
 
 
+class WorkerSetupError(HumanModelError):
+    """The worker, not the capture, cannot model (no bpy there): another worker, or another try, may."""
+
+
 def import_bpy():
     """``bpy`` in a worker process.
 
@@ -300,8 +296,8 @@ def import_bpy():
     try:
         import bpy
     except ImportError as err:
-        raise HumanModelError(f"the worker on {socket.gethostname()} cannot import bpy ({err}): start the Dask "
-                              "workers from an environment with the bpy wheel (see the README)") from None
+        raise WorkerSetupError(f"the worker on {socket.gethostname()} cannot import bpy ({err}): start the Dask "
+                               "workers from an environment with the bpy wheel (see the README)") from None
     _quiet_worker_exit()
     return bpy
 

@@ -90,3 +90,14 @@ def test_unique_edges_lists_each_edge_once():
     assert len(np.unique(e, axis=0)) == len(e)
     v = len(np.unique(t))
     assert v - len(e) + len(t) == 2  # Euler: a closed genus-0 surface
+
+
+def test_a_loose_vertex_after_the_faces_is_carried_through():
+    v, t = _sphere()
+    v = np.vstack([v, [[0.5, 0.5, 0.5]]])  # the last vertex is in no face (a user's template can have one)
+    spiked = v.copy()
+    spiked[5] *= 3.0
+    out = untangle(v, spiked, t)
+    assert out.vertices.shape == v.shape
+    np.testing.assert_array_equal(out.vertices[-1], spiked[-1])
+    assert out.edge_ratio_after < out.edge_ratio_before
