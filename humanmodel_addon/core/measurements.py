@@ -10,15 +10,18 @@ floor (the lowest foot vertex at Z = 0 of the floor frame: the template's own
 object space, or the armature's space the caller names), or at the template's
 size with ``keep_template_size``.
 
-The camera's focal error: the silhouette stage measures how far the depth
-image mapped to color lands from the color image, ``a + b x`` pixels (eq. 5.1);
-the slope ``b`` is the color camera's focal-length error. The reshaping fits
-the model to the color image, so across the view (the camera's x and y) the
-model is ``1 - b`` times the person, while along it (depth, from the depth
-camera) it is true. :func:`camera_stretch` is the template-space map that
-undoes it; :func:`model_at_size` applies it before the scale. The slope is a
-noisy, upward-biased estimate of the focal error (``PipelineParams.focal_correction``
-says by how much), so the pipeline applies it only when asked.
+The camera's focal error: the reshaping fits the model to the color image
+through the capture's (reported) color intrinsics. When the color camera's
+true focal length is shorter than reported, ``f_reported = (1 + s) f_true``,
+the model is ``1 / (1 + s)`` times the person across the view (the camera's x
+and y) and true along it (depth, from the depth camera).
+:func:`color_focal_error` measures ``s`` from the capture: the depth image's
+body outline, mapped into the color image with the reported calibration,
+is the color outline scaled by ``1 + s`` about the color principal point and
+shifted (eq. 5.1's misregistration, here in both directions); the depth
+camera's own intrinsics are taken as true. :func:`camera_stretch` is the
+template-space map that undoes it; :func:`model_at_size` applies it before
+the scale (``PipelineParams.focal_correction``).
 
 Measurements
 ------------
@@ -46,9 +49,13 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
-from scipy.spatial import ConvexHull
+from scipy import ndimage
+from scipy.spatial import ConvexHull, cKDTree
 
+from .camera import back_project, depth_points_to_color
+from .contour import contour_normals
 from .errors import HumanModelError
 
 #: Measurement names, in display order.
@@ -219,26 +226,121 @@ def foot_vertices(template) -> np.ndarray | None:
     return np.unique(np.concatenate(parts)).astype(np.int64) if parts else None
 
 
-def camera_stretch(rotation: np.ndarray, shift_line: tuple | None) -> np.ndarray:
+#: Iterations of the focal-error fit (closest points recomputed after undoing the estimate so far).
+FOCAL_FIT_ROUNDS = 6
+#: Outline points whose normal gap to the color outline exceeds this (color pixels) are left out (cut hands,
+#: a foot merged with the floor).
+FOCAL_FIT_MAX_GAP_PX = 6.0
+#: Fewest outline points the fit needs, and the largest error it accepts (beyond it the outlines disagree).
+FOCAL_FIT_MIN_POINTS = 200
+FOCAL_FIT_MAX_ERROR = 0.1
+
+
+def color_focal_error(capture, contour: np.ndarray) -> float | None:
+    """The color camera's relative focal-length error ``s`` (``f_reported = (1 + s) f_true``), measured.
+
+    The outline of the depth image's person (``body_index`` with depth), each
+    boundary pixel back-projected at the depth of the nearest pixel well inside
+    the person (an edge pixel's own depth is a flying pixel) and projected
+    into the color image with the reported calibration, lands at
+    ``c + (1 + s)(p - c) + t`` for its point ``p`` of the color outline
+    (``c`` the color principal point, ``t`` the misregistration's shift), plus
+    a constant step ``e`` along the outline's normal (the depth mask's edge
+    lies inside or outside the color one by the same amount everywhere).
+    ``s``, ``t`` and ``e`` are fitted by robust (Huber) least squares on the
+    normal gaps, and the closest points found again after undoing the
+    estimate, :data:`FOCAL_FIT_ROUNDS` times (one round underestimates ``s``
+    by a fifth: the 4-6 px shift pairs points with the wrong side of the
+    hollows).
+
+    Parameters
+    ----------
+    capture : Capture
+        Needs ``depth``, ``body_index`` and a ``calibration`` (the color
+        intrinsics the reshaping used); the depth outline is mapped by the
+        capture's per-pixel ``depth_to_color`` when it has one.
+    contour : (K, 2) float64
+        The color outline the model was fitted to, ``(x, y)`` color pixels,
+        closed, oriented as :func:`.contour.order_contour` leaves it.
+
+    Returns
+    -------
+    float or None
+        ``s``; None when the capture lacks what the fit needs or the two
+        outlines do not agree well enough to tell (fewer than
+        :data:`FOCAL_FIT_MIN_POINTS` points within :data:`FOCAL_FIT_MAX_GAP_PX`,
+        or ``|s|`` of :data:`FOCAL_FIT_MAX_ERROR` or more).
+    """
+    cal = capture.calibration
+    if capture.depth is None or capture.body_index is None or cal is None or len(contour) < FOCAL_FIT_MIN_POINTS:
+        return None
+    mask = np.asarray(capture.body_index, bool) & (capture.depth > 0)
+    count, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    if count < 2:
+        return None
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    mask = labels == int(np.argmax(sizes))
+    outlines, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    edge = max(outlines, key=cv2.contourArea).reshape(-1, 2)
+    inner = ndimage.binary_erosion(mask, iterations=3)
+    if not inner.any():
+        return None
+    if capture.depth_to_color is not None:   # the device's own mapping, as the silhouette stage uses it
+        q = np.asarray(capture.depth_to_color, np.float64)[edge[:, 1], edge[:, 0]]
+        q = q[np.all(np.isfinite(q), axis=1)]
+    else:
+        _, (iy, ix) = ndimage.distance_transform_edt(~inner, return_indices=True)
+        z = capture.depth[iy[edge[:, 1], edge[:, 0]], ix[edge[:, 1], edge[:, 0]]] / 1000.0
+        q, _ = depth_points_to_color(back_project(edge.astype(np.float64), z, cal.depth.matrix(),
+                                                  cal.depth.distortion), cal)
+    p_all = np.asarray(contour, np.float64)
+    n_all = contour_normals(p_all)
+    tree = cKDTree(p_all)
+    c = np.array([cal.color.cx, cal.color.cy])
+    s, t, e = 0.0, np.zeros(2), 0.0
+    for _ in range(FOCAL_FIT_ROUNDS):
+        back = c + (q - c - t) / (1.0 + s)
+        _, j = tree.query(back)
+        p, n = p_all[j], n_all[j]
+        gap = np.sum((back - p) * n, axis=1)
+        keep = np.abs(gap - e) < FOCAL_FIT_MAX_GAP_PX
+        if keep.sum() < FOCAL_FIT_MIN_POINTS:
+            return None
+        a = np.column_stack([np.sum((p - c) * n, axis=1), n, np.ones(len(gap))])[keep]
+        g, w = gap[keep], np.ones(int(keep.sum()))
+        for _ in range(8):  # Huber weights at one robust sigma
+            x = np.linalg.lstsq(a * w[:, None], g * w, rcond=None)[0]
+            r = g - a @ x
+            sigma = max(1.4826 * float(np.median(np.abs(r))), 1e-6)
+            w = np.sqrt(np.minimum(1.0, sigma / np.maximum(np.abs(r), 1e-12)))
+        # the round's (ds, dt) is relative to the outline already undone: compose with the estimate so far
+        t = t + (1.0 + s) * x[1:3]
+        s = (1.0 + s) * (1.0 + x[0]) - 1.0
+        e = float(x[3])
+    return float(s) if np.isfinite(s) and abs(s) < FOCAL_FIT_MAX_ERROR else None
+
+
+def camera_stretch(rotation: np.ndarray, focal_error: float | None) -> np.ndarray:
     """(3, 3) template-space map undoing the color camera's focal error across the view (module docstring).
 
     Parameters
     ----------
     rotation : (3, 3) float64
         The placement's rotation (template axes -> color camera axes).
-    shift_line : (a, b) or None
-        The silhouette stage's depth→color shift; None (or no slope): identity.
+    focal_error : float or None
+        :func:`color_focal_error`'s ``s``; None: identity.
 
     Returns
     -------
     (3, 3) float64
-        ``R^T diag(1/(1-b), 1/(1-b), 1) R``: stretches the two directions
-        across the camera's view, keeps the one along it.
+        ``R^T diag(1 + s, 1 + s, 1) R``: stretches the two directions across
+        the camera's view, keeps the one along it.
     """
-    if shift_line is None or not np.isfinite(shift_line[1]) or abs(shift_line[1]) >= 0.2:
+    if focal_error is None or not np.isfinite(focal_error) or abs(focal_error) >= FOCAL_FIT_MAX_ERROR:
         return np.eye(3)
     r = np.asarray(rotation, np.float64)
-    k = 1.0 / (1.0 - float(shift_line[1]))
+    k = 1.0 + float(focal_error)
     return r.T @ np.diag([k, k, 1.0]) @ r
 
 

@@ -28,7 +28,8 @@ from .anchors import Anchors, anchors_for
 from .capture import Capture, rescale_pixels
 from .errors import HumanModelError
 from .mean_value import Encoding
-from .measurements import BodyMeasures, camera_stretch, derive_measures, measure_body, model_at_size
+from .measurements import (BodyMeasures, camera_stretch, color_focal_error, derive_measures, measure_body,
+                           model_at_size)
 from .plausibility import PlausibilityParams, check_capture
 from .pose import PoseParams, match_pose, template_pose_ranges
 from . import reshaping
@@ -77,14 +78,13 @@ class PipelineParams:
     an artist corrected, research runs).
 
     ``focal_correction``: the real size also undoes the color camera's
-    focal-length error as the slope of the silhouette stage's depth→color
-    shift estimates it (``measurements.camera_stretch``). Off by default: the
-    slope is a noisy, upward-biased estimate of that error (simulator:
-    0.014-0.024 against a true 0.020 on the tuning participants, where the
-    height error went from -23 mm to +4 mm signed; but 0.037-0.043 against a
-    true 0.024-0.029 on evaluation-generator participants, and +34 mm signed
-    on the evaluation bench), so it is kept for study until a better estimate
-    of that error exists.
+    focal-length error, measured by fitting the depth image's outline mapped
+    into the color image to the contour (``measurements.color_focal_error``,
+    ``measurements.camera_stretch``). The reported focal length of a Kinect's
+    color camera is often ~2 % long, which makes the model ~2 % small across
+    the view: the whole height shortfall of the tuning population (-27 mm
+    signed without it). False keeps the model at the size the color image
+    gives.
 
     ``texture``: the texture stage's options (retouching, fill, visibility);
     ``texture_size`` the atlas side it delivers.
@@ -99,7 +99,7 @@ class PipelineParams:
     pose_gate: bool = True
     budget: WorkBudget = WorkBudget()
     plausibility: PlausibilityParams = PlausibilityParams()
-    focal_correction: bool = False
+    focal_correction: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,9 +146,13 @@ class PipelineResult:
         measurement rules.
     stretch : (3, 3) float64 or None
         What the real size applies with ``scale``: the color camera's focal
-        error, measured by the silhouette stage, undone across the view
-        (``measurements.camera_stretch``; identity without a measured shift
-        or without ``PipelineParams.focal_correction``).
+        error (``focal_error``) undone across the view
+        (``measurements.camera_stretch``; identity when it was not measured).
+    focal_error : float or None
+        The color camera's relative focal-length error, measured
+        (``measurements.color_focal_error``); None when not measured (no depth
+        or body index, a per-pixel depth→color map, outlines that disagree, or
+        ``PipelineParams.focal_correction`` off).
     """
 
     vertices: np.ndarray
@@ -164,6 +168,7 @@ class PipelineResult:
     scale: float = 1.0
     measurements: Optional[dict] = None
     stretch: Optional[np.ndarray] = None
+    focal_error: Optional[float] = None
 
 
 @dataclasses.dataclass
@@ -408,7 +413,8 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
 
     t0 = time.perf_counter()
     heads, tails = evaluate_bone_rules(template, result.vertices)
-    stretch = camera_stretch(result.placement.rotation, shift_line if params.focal_correction else None)
+    focal_error = color_focal_error(capture, contour) if params.focal_correction else None
+    stretch = camera_stretch(result.placement.rotation, focal_error)
     measured = None
     if prepared.measures is not None:
         sized = model_at_size(template, result.vertices, result.placement.scale,
@@ -418,7 +424,8 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     return PipelineResult(vertices=result.vertices, bone_heads=heads, bone_tails=tails, silhouette=silhouette,
                           contour=np.asarray(contour), reshape=result, texture=tex, timings=timings,
                           warnings=warnings, capture=capture,
-                          scale=float(result.placement.scale), measurements=measured, stretch=stretch)
+                          scale=float(result.placement.scale), measurements=measured, stretch=stretch,
+                          focal_error=focal_error)
 
 
 def run(capture: Capture, prepared: PreparedTemplate | Callable[[], PreparedTemplate], *,

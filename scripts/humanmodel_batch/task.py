@@ -241,6 +241,7 @@ def _model_capture(job: Job, shared: SharedTemplate) -> dict:
                    "texture": "baked" if result.texture is not None else "capture color on camera UVs",
                    "truth": measured, "scale": applied, "real_scale": float(result.scale),
                    "keep_template_size": bool(job.keep_template_size),
+                   "color_focal_error": result.focal_error,
                    "measurements_cm": in_cm(result.measurements) if result.measurements else {}}
         outputs.write_new_file(staging / "metrics.json", _json(metrics))
         outputs.write_new_file(staging / "report.html", _report_html(job.name, metrics, images).encode())
@@ -486,7 +487,10 @@ def _size_sentence(metrics: dict) -> str:
     if metrics.get("keep_template_size"):
         return (f"Written at the template's size (--keep-template-size); the participant is {real:.3f} times the "
                 "template's. The measurements are the participant's.")
-    return f"Written at the participant's real size: {real:.3f} times the template's."
+    focal = metrics.get("color_focal_error")
+    lens = ("" if focal is None else f" The color camera's reported focal length measured {100 * abs(focal):.1f} % "
+            f"too {'long' if focal > 0 else 'short'}; undone across the view.")
+    return f"Written at the participant's real size: {real:.3f} times the template's.{lens}"
 
 
 def _report_html(name: str, metrics: dict, images: dict) -> str:

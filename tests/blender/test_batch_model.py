@@ -322,6 +322,9 @@ def test_keep_template_size_writes_the_template_size_and_says_so(modelled, sims,
     assert real["scale"] == real["real_scale"] != 1.0 and not real["keep_template_size"]
     assert kept["scale"] == 1.0 and kept["keep_template_size"] and kept["real_scale"] == real["real_scale"]
     assert "(--keep-template-size)" in (out / "report.html").read_text()
+    # the simulator's color camera reports a focal length ~2 % long: measured, and said where it is undone
+    assert 0.005 < real["color_focal_error"] < 0.05
+    assert "focal length measured" in (modelled / "report.html").read_text()
     heights = []
     for folder in (modelled, out):
         with bpy.data.libraries.load(str(folder / "model.blend"), link=False) as (src, dst):
