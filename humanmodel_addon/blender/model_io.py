@@ -544,22 +544,55 @@ def _restore_uv_indices(mesh, active: int, render: int) -> None:
         mesh.uv_layers[render].active_render = True
 
 
+#: What a replaced material's or image's name ends with until the apply is committed.
+_REPLACED = " (replaced)"
+
+
+def _rename_for_replacing(journal: Journal, block) -> None:
+    """Give ``block`` (a material or image about to be replaced) a passing name; undo gives it back."""
+    if block is None or not _editable(block):
+        return
+    name = block.name
+    block.name = name + _REPLACED
+
+    def undo():
+        block.name = name
+    journal.undo_with(undo)
+
+
 def _write_material(journal: Journal, plan: ApplyPlan, previous: dict) -> tuple:
-    """The material showing the plan's image: the previous apply's slot reused, else a new slot."""
+    """The material showing the plan's image: the previous apply's slot reused, else a new slot.
+
+    A previous apply's material and image give up their names first (they are removed on commit), so the new
+    ones are called :data:`MATERIAL` and ``plan.image_name`` again, not ``… .001``.
+    """
     mesh = plan.body.data
+    slot = previous.get("material_slot", -1)
+    old = mesh.materials[slot] if slot is not None and 0 <= slot < len(mesh.materials) else None
+    ours = old is not None and old.name == previous.get("material")
+    if ours:
+        _rename_for_replacing(journal, old)
+        _rename_for_replacing(journal, _material_image(old))
     image = _new_image(journal, plan.image_name, plan.image_pixels)
     _removing_new(journal, bpy.data.materials)
     mat = _material(image, plan.uv_map)
-    slot = previous.get("material_slot", -1)
-    old = mesh.materials[slot] if slot is not None and 0 <= slot < len(mesh.materials) else None
-    if old is not None and old.name == previous.get("material"):
+    if ours:
         mesh.materials[slot] = mat
 
         def undo():
             mesh.materials[slot] = old
         journal.undo_with(undo)
         old_image = _material_image(old)
-        journal.on_commit(lambda: (_remove_id(bpy.data.materials, old), _remove_id(bpy.data.images, old_image)))
+
+        def commit():  # unused: removed; still used elsewhere (a user's own material): its name back
+            for collection, block in ((bpy.data.materials, old), (bpy.data.images, old_image)):
+                if block is None or block.name not in collection:
+                    continue
+                if block.users == 0:
+                    collection.remove(block)
+                elif block.name.endswith(_REPLACED):
+                    block.name = block.name[:-len(_REPLACED)]
+        journal.on_commit(commit)
         return mat, slot, False
     had_materials = len(mesh.materials) > 0
     mesh.materials.append(mat)

@@ -308,6 +308,11 @@ def test_apply_then_reset_leaves_bpy_data_as_it_was(template_objects):
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}  # again: the first image and material are replaced
     assert sum(1 for i in bpy.data.images if i.name.startswith(model_io.TEXTURE_IMAGE)) == 1
+    body, rig = _objects(scene)
+    mat = body.data.materials[-1]  # the second apply's material and image have the first's names, no ".001"
+    assert mat.name == model_io.MATERIAL and model_io._material_image(mat).name == model_io.TEXTURE_IMAGE
+    assert bpy.ops.humanmodel.apply() == {"FINISHED"}
+    assert [m.name for m in bpy.data.materials if m.name.startswith(model_io.MATERIAL)] == [model_io.MATERIAL]
     assert bpy.ops.humanmodel.reset() == {"FINISHED"}
     body, rig = _objects(scene)
     assert _data_names() == before  # no image, material, shape-key block or UV map left behind
