@@ -426,9 +426,15 @@ def noteworthy(console: list) -> list:
     out = []
     for line in console:
         text = re.sub(r"^\d\d:\d\d:\d\d \| ", "", line)
-        if re.search(r"\b(warning|error)\b", text, re.IGNORECASE):
+        if re.search(r"\b(warning|error)\b", text, re.IGNORECASE) and not _OPTIONAL_LIBRARY.search(text):
             out.append(text)
     return out
+
+
+#: The glTF exporter's report, when it is loaded, that a compression library it offers is missing (the ``bpy``
+#: wheel ships neither Draco's nor MeshOptimizer's): an "ERROR" line about options the batch does not use, the
+#: .glb is written in full. Left out of :func:`noteworthy`, kept in ``blender_log``.
+_OPTIONAL_LIBRARY = re.compile(r"\b(Draco|MeshOptimizer) is not available because library could not be found")
 
 
 def result_row(job: Job, result, measured: dict, timings: dict, warnings: list) -> dict:

@@ -185,6 +185,7 @@ def test_blender_console_lines_go_to_the_table_not_the_terminal(tmp_path, capfd,
     with task.blender_console(lines):
         bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "x.blend"), copy=True)  # prints from C
         os.write(2, b"21:19:52 | WARNING: There are more than 4 joint vertex influences.\n")
+        os.write(1, b"ERROR Draco is not available because library could not be found at /x/libbf_intern_draco.so\n")
     printed = capfd.readouterr()
     assert "Saved copy as" not in printed.out + printed.err and "WARNING" not in printed.err
     assert any("Saved copy as" in line for line in lines)
