@@ -243,6 +243,32 @@ def end_part_masks(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scal
     return masks
 
 
+def _tip_runs(points: np.ndarray, masks: np.ndarray, joints_xy: Mapping[str, np.ndarray]) -> np.ndarray:
+    """``masks`` with each hand and foot cut to its one stretch of the contour: the run through its tip.
+
+    Within a hand's radius of its wrist the contour can pass more than once: a hand hanging beside the thigh
+    brings the thigh's outline within reach, and the walk of :func:`skeleton_paths` would take the thigh for the
+    hand and cut the side's path there (the armpit then falls on the next path and the capture is refused as
+    an arm touching the body). Of the part's runs of consecutive contour points, the one holding the point
+    nearest the part's own joint (the hand's, the foot's) is the part; the head is kept as it is.
+    """
+    out = masks.copy()
+    m = len(points)
+    for k, (part, base, tip) in enumerate(END_PARTS):
+        if part == "head" or not masks[k].any():
+            continue
+        inside = np.flatnonzero(masks[k])
+        start = int(inside[np.argmin(np.linalg.norm(points[inside] - np.asarray(joints_xy[tip], np.float64), axis=1))])
+        run = np.zeros(m, bool)
+        for step in (1, -1):  # out from the tip both ways, around the closed contour
+            i = start if step == 1 else (start - 1) % m
+            while masks[k, i] and not run[i]:
+                run[i] = True
+                i = (i + step) % m
+        out[k] = run
+    return out
+
+
 def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scale: float, *,
                    params: SegmentationParams = SegmentationParams(),
                    warnings: list | None = None) -> list[np.ndarray]:
@@ -258,7 +284,7 @@ def skeleton_paths(points: np.ndarray, joints_xy: Mapping[str, np.ndarray], scal
     missing = [j for j in REQUIRED_JOINTS if j not in joints_xy or not np.all(np.isfinite(joints_xy[j]))]
     if missing:
         raise HumanModelError(f"contour segmentation needs the joints {missing}; the capture's skeleton lacks them")
-    masks = end_part_masks(points, joints_xy, scale, params)
+    masks = _tip_runs(points, end_part_masks(points, joints_xy, scale, params), joints_xy)
     m = len(points)
     i = 0
     while i < m and masks[0, i]:  # the contour starts on the head
