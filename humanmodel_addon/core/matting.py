@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 from scipy import ndimage
 
@@ -417,24 +418,34 @@ def matting_laplacian_stencil(color: np.ndarray, trimap: np.ndarray, *, eps: flo
     H, W = trimap.shape
     unknown = trimap == UNKNOWN
     # windows with an unknown pixel: centres within one pixel of one (never on the image border)
-    near = ndimage.binary_dilation(unknown, structure=np.ones((3, 3), bool))
+    near = cv2.dilate(unknown.astype(np.uint8), np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT,
+                      borderValue=0).astype(bool)
     near[[0, -1], :] = False
     near[:, [0, -1]] = False
     cy, cx = np.nonzero(near)
+    K = len(cy)
     wy = cy[:, None] + _WINDOW[None, :, 0]
     wx = cx[:, None] + _WINDOW[None, :, 1]
     d = img[wy, wx]  # (K, 9, 3)
     d -= d.mean(axis=1, keepdims=True)
-    cov = np.matmul(d.transpose(0, 2, 1), d) / 9.0 + (eps / 9.0) * np.eye(3)
-    vals = np.matmul(np.matmul(d, _inverse_sym3(cov)), d.transpose(0, 2, 1))  # (K, 9, 9)
+    dt = np.ascontiguousarray(d.transpose(0, 2, 1))  # (K, 3, 9)
+    cov = np.matmul(dt, d)
+    cov /= 9.0
+    cov[:, [0, 1, 2], [0, 1, 2]] += eps / 9.0
+    # vals[k, i, j] = delta_ij - (1 + d_ki^T cov_k^-1 d_kj) / 9, written straight into the (K + 1, 81) table the
+    # rows gather from below (its last, zero row stands for a missing window)
+    table = np.empty((K + 1, 81))
+    table[K] = 0.0
+    vals = table[:K].reshape(K, 9, 9)
+    np.matmul(np.matmul(d, _inverse_sym3(cov)), dt, out=vals)
     vals += 1.0
     vals /= -9.0
     vals[:, np.arange(9), np.arange(9)] += 1.0
     # row u gathers, from each window k = u - offset_n holding it as its n-th pixel, the pairs (n, m) at the
-    # offsets m - n (a missing window is the appended zero row)
-    window_of = np.full(H * W, len(cy), np.int64)
-    window_of[cy * W + cx] = np.arange(len(cy))
-    vals = np.concatenate([vals.reshape(len(cy), 81), np.zeros((1, 81))])
+    # offsets m - n (a missing window is the table's last, zero row)
+    window_of = np.full(H * W, K, np.int64)
+    window_of[cy * W + cx] = np.arange(K)
+    vals = table
     uflat = np.flatnonzero(unknown.ravel())
     stencil = np.zeros((25, len(uflat)))
     for n, (dy, dx) in enumerate(_WINDOW):
@@ -484,13 +495,23 @@ def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confi
     from scipy import sparse
     from scipy.sparse.linalg import LinearOperator, cg
 
-    if not (trimap == UNKNOWN).any():
-        return np.asarray(alpha, np.float32).copy()
-    pad = 2  # the band may reach the border: windows there see the border's colours repeated
-    color = np.pad(color, ((pad, pad), (pad, pad), (0, 0)), mode="edge")
-    trimap = np.pad(trimap, pad, mode="edge")
-    alpha = np.pad(np.asarray(alpha, np.float32), pad, mode="edge")
-    confidence = np.pad(np.asarray(confidence, np.float64), pad, mode="edge")
+    band = trimap == UNKNOWN
+    full = np.asarray(alpha, np.float32)
+    if not band.any():
+        return full.copy()
+    # the solve only sees the band and the pixels within 2 of it (a 3 x 3 window's reach): work on that box,
+    # padded where it meets the image border (windows there see the border's colours repeated)
+    pad = 2
+    rows, cols = np.nonzero(band.any(axis=1))[0], np.nonzero(band.any(axis=0))[0]
+    H, W = trimap.shape
+    y0, y1 = rows[0] - pad, rows[-1] + pad + 1
+    x0, x1 = cols[0] - pad, cols[-1] + pad + 1
+    box = (slice(max(y0, 0), min(y1, H)), slice(max(x0, 0), min(x1, W)))
+    widths = ((max(0, -y0), max(0, y1 - H)), (max(0, -x0), max(0, x1 - W)))
+    color = np.pad(color[box], widths + ((0, 0),), mode="edge")
+    trimap = np.pad(trimap[box], widths, mode="edge")
+    alpha = np.pad(full[box], widths, mode="edge")
+    confidence = np.pad(np.asarray(confidence, np.float64)[box], widths, mode="edge")
     ring = np.ones(trimap.shape, bool)
     ring[pad:-pad, pad:-pad] = False
     trimap[ring & (trimap == UNKNOWN)] = 0  # the padding is known, at the edge's sampled alpha
@@ -514,6 +535,8 @@ def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confi
     diag = data[12]
     M = LinearOperator((N, N), matvec=lambda x: x / diag, dtype=np.float64)
     sol, _ = cg(A, rhs, x0=sampled, maxiter=iterations, M=M, rtol=1e-8)
-    out = np.asarray(alpha, np.float32).copy()
-    out.ravel()[u] = np.clip(sol, 0.0, 1.0)
-    return out[pad:-pad, pad:-pad].copy()
+    solved = alpha.copy()
+    solved.ravel()[u] = np.clip(sol, 0.0, 1.0)
+    out = full.copy()
+    out[y0 + pad:y1 - pad, x0 + pad:x1 - pad] = solved[pad:-pad, pad:-pad]
+    return out

@@ -21,6 +21,7 @@ from typing import Optional
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from . import contour as _contour
 from .camera import depth_points_to_color
@@ -281,11 +282,25 @@ def depth_certain_person(mask: np.ndarray, depth: np.ndarray, *, core_px: int = 
     -------
     (H, W) bool
     """
-    core = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=core_px).astype(bool)
+    return _eroded(mask, core_px) & in_front_of_background(mask, depth, gap_m=gap_m, window=window)
+
+
+def in_front_of_background(mask: np.ndarray, depth: np.ndarray, *, gap_m: float = 0.3,
+                           window: int = 15) -> np.ndarray:
+    """Pixels with depth whose farthest background depth within ``window`` pixels lies ``gap_m`` or more behind.
+
+    :func:`depth_certain_person` without the erosion: the part that does not depend on ``core_px``, so the
+    silhouette computes it once for its two cores. Arguments as there; returns (H, W) bool.
+    """
     background = np.where(~mask & np.isfinite(depth), depth, -np.inf).astype(np.float32)
     far = cv2.dilate(background, np.ones((window, window), np.uint8))
     with np.errstate(invalid="ignore"):
-        return core & np.isfinite(depth) & (far - depth >= gap_m)
+        return np.isfinite(depth) & (far - depth >= gap_m)
+
+
+def _eroded(mask: np.ndarray, px: int) -> np.ndarray:
+    """``mask`` eroded by ``px`` pixels (3 x 3 square steps), (H, W) bool."""
+    return cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8), iterations=px).astype(bool)
 
 
 #: The part a lost piece belongs to, by the nearest projected joint.
@@ -424,33 +439,47 @@ def short_part_warnings(mask: np.ndarray, joints_xy: dict, *, fraction: float = 
 END_PART_BAND_JOINTS = ("HandLeft", "HandRight", "FootLeft", "FootRight")
 
 
-def _joint_disks(capture: Capture, rough, names, radius_m: float) -> tuple[np.ndarray, float]:
-    """Disks of ``radius_m`` (at the person's depth) around the named projected joints, labelled 1, 2, ... in
-    the order of ``names``, and the pixels per metre there; ``(zeros, nan)`` without joints or calibration."""
-    region = np.zeros(rough.mask.shape, np.int32)
+#: Of those, the hands: their disks also bound the mask's growth along depth and the finer depth floor.
+HAND_JOINTS = ("HandLeft", "HandRight")
+
+
+def _pixels_per_metre(capture: Capture, rough: RoughMask) -> float:
+    """Color pixels per metre at the person's median registered depth; NaN without a calibration or depth."""
     if capture.calibration is None or not rough.mask.any():
-        return region, math.nan
-    joints_xy = _joints_in_color(capture, rough.shift_line)
+        return math.nan
     depth = float(np.nanmedian(rough.depth[rough.mask]))
-    if not joints_xy or not math.isfinite(depth) or depth <= 0:
-        return region, math.nan
-    px = capture.calibration.color.fx / depth  # pixels per metre at the person
-    for label, name in enumerate(names, start=1):
-        if name in joints_xy:
-            x, y = joints_xy[name]
-            cv2.circle(region, (int(round(x)), int(round(y))), int(round(radius_m * px)), label, -1)
-    return region, px
+    if not math.isfinite(depth) or depth <= 0:
+        return math.nan
+    return capture.calibration.color.fx / depth
 
 
-def _end_part_regions(capture: Capture, rough, params: SilhouetteParams):
-    """``(wide, wide_window)`` for :func:`.trimap.make_trimap`: disks around the hands and feet, or ``(None, 0)``."""
-    if params.end_band_m <= 0:
-        return None, 0
-    region, px = _joint_disks(capture, rough, END_PART_BAND_JOINTS, params.end_region_m)
-    if not math.isfinite(px):
-        return None, 0
-    half = int(round(params.end_band_m * px))
-    return region > 0, 2 * max(half, params.trimap_window // 2) + 1
+def _end_part_disks(joints_xy: dict, shape: tuple, px: float, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Disks of ``radius_m`` (``px`` pixels per metre) around the projected hand and foot joints.
+
+    Returns
+    -------
+    hands, ends : (H, W) bool
+        The hands' disks (:data:`HAND_JOINTS`) and all the end parts' (:data:`END_PART_BAND_JOINTS`);
+        empty without joints or a finite ``px``.
+    """
+    ends = np.zeros(shape, np.uint8)
+    hands = np.zeros(shape, np.uint8)
+    if joints_xy and math.isfinite(px):
+        radius = int(round(radius_m * px))
+        for name in END_PART_BAND_JOINTS:
+            if name in joints_xy:
+                centre = tuple(int(round(v)) for v in joints_xy[name])
+                cv2.circle(ends, centre, radius, 1, -1)
+                if name in HAND_JOINTS:
+                    cv2.circle(hands, centre, radius, 1, -1)
+    return hands.astype(bool), ends.astype(bool)
+
+
+def _end_band_window(px: float, params: SilhouetteParams) -> int:
+    """The trimap window around the hands and feet (:func:`.trimap.make_trimap`'s ``wide_window``); 0 for none."""
+    if params.end_band_m <= 0 or not math.isfinite(px):
+        return 0
+    return 2 * max(int(round(params.end_band_m * px)), params.trimap_window // 2) + 1
 
 
 def grow_along_depth(mask: np.ndarray, depth: np.ndarray, region: np.ndarray, *, tolerance_m: float,
@@ -501,16 +530,18 @@ def grow_along_depth(mask: np.ndarray, depth: np.ndarray, region: np.ndarray, *,
     h, w = grown.shape
     r = 2
     dp = np.pad(np.where(near, d, np.nan), r, constant_values=np.nan)
+    # which neighbour at each offset continues the pixel's surface: the same in every step, so computed once
+    offsets = [(dy, dx) for dy in range(-r, r + 1) for dx in range(-r, r + 1) if dy or dx]
+    with np.errstate(invalid="ignore"):
+        continues = [allowed & (np.abs(dp[r + dy:r + dy + h, r + dx:r + dx + w] - d) <= tolerance_m)
+                     for dy, dx in offsets]
+    gp = np.zeros((h + 2 * r, w + 2 * r), bool)
     for _ in range(steps):
-        gp = np.pad(grown, r)
+        gp[r:r + h, r:r + w] = grown
         join = np.zeros_like(grown)
-        for dy in range(-r, r + 1):
-            for dx in range(-r, r + 1):
-                if dy or dx:
-                    g = gp[r + dy:r + dy + h, r + dx:r + dx + w]
-                    with np.errstate(invalid="ignore"):
-                        join |= g & (np.abs(dp[r + dy:r + dy + h, r + dx:r + dx + w] - d) <= tolerance_m)
-        join &= allowed & ~grown
+        for (dy, dx), ok in zip(offsets, continues):
+            join |= gp[r + dy:r + dy + h, r + dx:r + dx + w] & ok
+        join &= ~grown
         if not join.any():
             break
         grown |= join
@@ -539,6 +570,36 @@ def project_head(capture: Capture) -> tuple[Optional[np.ndarray], Optional[float
     return xy[0], float(z[0])
 
 
+def person_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = SilhouetteParams()
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 5.2 smoothing and the threshold (§5.2.2.3): the first half of :func:`contour_from_alpha`.
+
+    Parameters
+    ----------
+    alpha : (H, W) float32
+        Matte, 0..1.
+    params : SilhouetteParams
+
+    Returns
+    -------
+    smoothed : (H, W) float32
+    mask : (H, W) bool
+        The largest 8-connected component over the threshold.
+
+    Raises
+    ------
+    HumanModelError
+        Nothing of the matte over the threshold.
+    """
+    smoothed = _contour.smooth_alpha(alpha, radius=params.smooth_radius, sigma=params.smooth_sigma)
+    fg = _contour.threshold_alpha(smoothed, threshold=params.threshold)
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
+    if n < 2:
+        raise HumanModelError("no person left after thresholding the alpha matte at "
+                              f"{params.threshold}; expected a foreground region")
+    return smoothed, lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+
+
 def contour_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = SilhouetteParams(),
                        head_xy: Optional[np.ndarray] = None, head_halfwidth: float = 20.0
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -561,13 +622,14 @@ def contour_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = Silhouet
     contour : (K, 2) float64
     normals : (K, 2) float64
     """
-    smoothed = _contour.smooth_alpha(alpha, radius=params.smooth_radius, sigma=params.smooth_sigma)
-    fg = _contour.threshold_alpha(smoothed, threshold=params.threshold)
-    n, lab, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
-    if n < 2:
-        raise HumanModelError("no person left after thresholding the alpha matte at "
-                              f"{params.threshold}; expected a foreground region")
-    mask = lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    smoothed, mask = person_from_alpha(alpha, params=params)
+    pts, normals = _contour_of_person(mask, alpha, params=params, head_xy=head_xy, head_halfwidth=head_halfwidth)
+    return smoothed, mask, pts, normals
+
+
+def _contour_of_person(mask: np.ndarray, alpha: np.ndarray, *, params: SilhouetteParams,
+                       head_xy: Optional[np.ndarray], head_halfwidth: float) -> tuple[np.ndarray, np.ndarray]:
+    """The second half of :func:`contour_from_alpha`: trace, order from the head, normals, sub-pixel crossing."""
     pts = _contour.outer_contour(mask)
     pts = _contour.order_contour(pts, head_xy=head_xy, head_halfwidth=head_halfwidth)
     normals = _contour.contour_normals(pts, step=params.normal_step)
@@ -577,7 +639,7 @@ def contour_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = Silhouet
         fine = cv2.GaussianBlur(np.asarray(alpha, np.float32), (0, 0), params.subpixel_sigma) \
             if params.subpixel_sigma > 0 else np.asarray(alpha, np.float32)
         pts = _contour.refine_subpixel(pts, normals, fine, level=params.subpixel_level)
-    return smoothed, mask, pts, normals
+    return pts, normals
 
 
 def rough_silhouette(capture: Capture, *, params: SilhouetteParams = SilhouetteParams()) -> RoughMask:
@@ -621,14 +683,16 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     timings = {}
     t0 = time.perf_counter()
     rough = rough_silhouette(capture, params=params)
-    region, px = _joint_disks(capture, rough, ("HandLeft", "HandRight"), params.end_region_m)
-    if params.hand_grow_m > 0 and math.isfinite(px):
-        grown = grow_along_depth(rough.mask, rough.depth, region, tolerance_m=params.hand_grow_tolerance_m,
+    # the joints, where they meet the shifted mask, and the hand and foot disks: once for every step below
+    joints_xy = _joints_in_color(capture, rough.shift_line)
+    px = _pixels_per_metre(capture, rough)
+    hands, ends = _end_part_disks(joints_xy, rough.mask.shape, px, params.end_region_m)
+    if params.hand_grow_m > 0 and hands.any():
+        grown = grow_along_depth(rough.mask, rough.depth, hands, tolerance_m=params.hand_grow_tolerance_m,
                                  steps=max(1, int(round(params.hand_grow_m * px / 2))), behind_m=params.depth_gap_m)
         rough = dataclasses.replace(rough, mask=grown)
     t1 = time.perf_counter()
-    wide, wide_window = _end_part_regions(capture, rough, params)
-    trimap = make_trimap(rough.mask, window=params.trimap_window, wide=wide, wide_window=wide_window)
+    trimap = make_trimap(rough.mask, window=params.trimap_window, wide=ends, wide_window=_end_band_window(px, params))
     t2 = time.perf_counter()
     matte = global_sampling_matting(capture.color, trimap, rough.depth, w_c=params.w_c, w_s=params.w_s,
                                     w_d=params.w_d, iterations=params.iterations, beta=params.beta, seed=seed)
@@ -642,23 +706,23 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     halfwidth = 20.0
     if head_xy is not None and capture.calibration is not None:
         halfwidth = params.head_halfwidth_m * capture.calibration.color.fx / head_z
-    smoothed, mask, pts, normals = contour_from_alpha(alpha, params=params, head_xy=head_xy,
-                                                      head_halfwidth=halfwidth)
+    smoothed, mask = person_from_alpha(alpha, params=params)
     warnings: list[str] = []
     if params.keep_depth_parts:
-        certain = depth_certain_person(rough.mask, rough.depth, core_px=params.depth_core_px,
-                                       gap_m=params.depth_gap_m)
+        front = in_front_of_background(rough.mask, rough.depth, gap_m=params.depth_gap_m)
+        certain = _eroded(rough.mask, params.depth_core_px) & front
         n, lab, stats, _ = cv2.connectedComponentsWithStats((certain & ~mask).astype(np.uint8), connectivity=8)
-        # a lost part reaches well beyond the matte's edge; a sliver along it is only the two edges disagreeing
-        beyond = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
-        lost = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= params.lost_part_px
-                and float(beyond[lab == k].max()) >= params.lost_part_beyond_px]
+        lost = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= params.lost_part_px]
+        if lost:
+            # a lost part reaches well beyond the matte's edge; a sliver along it is only the two edges disagreeing
+            beyond = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
+            reach = ndimage.maximum(beyond, lab, lost)
+            lost = [k for k, far in zip(lost, np.atleast_1d(reach)) if far >= params.lost_part_beyond_px]
         raised = alpha
         if params.depth_floor:
             raised = np.maximum(raised, certain.astype(np.float32))
         if params.hand_floor_core_px > 0:
-            hand_core = depth_certain_person(rough.mask, rough.depth, core_px=params.hand_floor_core_px,
-                                             gap_m=params.depth_gap_m) & (region > 0)
+            hand_core = _eroded(rough.mask, params.hand_floor_core_px) & front & hands
             raised = np.maximum(raised, hand_core.astype(np.float32))
         if lost:
             # the rough mask's part the matte left out, followed from each lost piece out to its tips
@@ -669,16 +733,15 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
                 put_back = cv2.dilate(put_back, np.ones((3, 3), np.uint8)) & missing
             raised = raised.copy() if raised is alpha else raised
             raised[put_back.astype(bool)] = 1.0
-            joints_xy = _joints_in_color(capture, rough.shift_line)
             parts = sorted({_part_name(np.argwhere(lab == k)[:, ::-1].astype(np.float64), joints_xy) for k in lost})
             warnings.append(f"the colour matte cut off part of the {', '.join(parts)} although the depth shows it "
                             "in front of the background; the depth outline was used there (check the colours of "
                             "the clothes and the background)")
         if raised is not alpha and np.any(raised != alpha):
             alpha = raised
-            smoothed, mask, pts, normals = contour_from_alpha(alpha, params=params, head_xy=head_xy,
-                                                              head_halfwidth=halfwidth)
-    warnings += short_part_warnings(mask, _joints_in_color(capture, rough.shift_line))
+            smoothed, mask = person_from_alpha(alpha, params=params)
+    pts, normals = _contour_of_person(mask, alpha, params=params, head_xy=head_xy, head_halfwidth=halfwidth)
+    warnings += short_part_warnings(mask, joints_xy)
     t4 = time.perf_counter()
     timings.update(rough_mask=t1 - t0, trimap=t2 - t1, matting=t3 - t2, postprocess=t4 - t3)
     return Silhouette(rough_mask=rough.mask, mapped_mask=rough.mapped, registered_depth=rough.depth,

@@ -236,3 +236,30 @@ def test_silhouette_refine_alpha_band_on_the_image_border():
     sampled = np.where(trimap == 255, 1.0, 0.0).astype(np.float32)
     out = refine_alpha(color, trimap, sampled, np.full(alpha.shape, 0.5))
     assert np.all(np.isfinite(out)) and out.min() >= 0 and out.max() <= 1
+
+
+def test_silhouette_refine_alpha_sees_only_the_band_and_its_two_pixel_surroundings():
+    from humanmodel_addon.core.matting import refine_alpha
+
+    rng = np.random.default_rng(7)
+    color, alpha, _ = _smooth_scene(rng, 30, 9.0, 1.0)
+    trimap = make_trimap(alpha >= 0.5, window=5)
+    u = trimap == 128
+    rows, cols = np.nonzero(u.any(axis=1))[0], np.nonzero(u.any(axis=0))[0]
+    assert rows[0] >= 2 and cols[0] >= 2 and rows[-1] <= 27 and cols[-1] <= 27  # the band stays off the border
+    sampled = np.where(trimap == 255, 1.0, 0.0).astype(np.float32)
+    sampled[u] = np.clip(alpha[u] + rng.normal(0, 0.3, u.sum()), 0, 1)
+    confidence = rng.random(alpha.shape)
+    alone = refine_alpha(color, trimap, sampled, confidence)
+    # the same scene inside a larger image of unrelated colours, known background around it
+    big_color = rng.integers(0, 256, (60, 70, 3)).astype(np.uint8)
+    big_trimap = np.zeros((60, 70), np.uint8)
+    big_sampled = np.zeros((60, 70), np.float32)
+    big_conf = rng.random((60, 70))
+    box = (slice(13, 43), slice(21, 51))
+    big_color[box], big_trimap[box], big_sampled[box], big_conf[box] = color, trimap, sampled, confidence
+    inside = refine_alpha(big_color, big_trimap, big_sampled, big_conf)
+    np.testing.assert_allclose(inside[box], alone, atol=1e-6)
+    outside = np.ones((60, 70), bool)
+    outside[box] = False
+    np.testing.assert_array_equal(inside[outside], big_sampled[outside])
