@@ -59,6 +59,10 @@ class RoughMask:
         ``a = r * (0.5 * j_diff - j_min) / j_diff``).
     shift_left, shift_right : float
         The shift at the person's left-most and right-most columns (pixels).
+    row_shift_line : tuple of float
+        ``(a, b)``: the pixel at row ``y`` moved ``a + b * y`` pixels *up* (not in the dissertation, see
+        :func:`rough_mask`); ``(0, 0)`` when not estimated. Rows and columns move independently: a pixel
+        ``(x, y)`` lands at ``(x - (a_c + b_c x), y - (a + b y))`` with ``shift_line = (a_c, b_c)``.
     """
 
     mapped: np.ndarray
@@ -67,6 +71,7 @@ class RoughMask:
     shift_line: tuple
     shift_left: float
     shift_right: float
+    row_shift_line: tuple = (0.0, 0.0)
 
 
 #: The last mapping made from a calibration, with its inputs (depth image, calibration, fallback depth):
@@ -257,7 +262,9 @@ FAR_SHIFT_MARGIN = 1.15
 
 
 def estimate_side_shifts(mask: np.ndarray, color: np.ndarray, *, max_shift: float, step: float,
-                         max_difference: float = 4.0) -> tuple[float, float, float, float]:
+                         max_difference: float = 4.0, edges: Optional[np.ndarray] = None,
+                         refuse_far: bool = True, expected_slope: Optional[float] = None
+                         ) -> tuple[float, float, float, float]:
     """Leftward shift of the person's left-most and right-most parts that best fits the color edges.
 
     The dissertation measured the mean shift of the pixels near the person's
@@ -289,6 +296,14 @@ def estimate_side_shifts(mask: np.ndarray, color: np.ndarray, *, max_shift: floa
         Search range (± pixels) and step.
     max_difference : float
         Largest difference between the two sides' shifts, pixels.
+    edges : (H, W) float32, optional
+        :func:`edge_strength` of ``color``, when the caller has it already.
+    refuse_far : bool
+        Raise when a shift beyond the range fits much better (see Raises); off, the best shift within the
+        range is taken.
+    expected_slope : float, optional
+        The two shifts' difference is expected to be this many pixels per pixel between the two thirds'
+        mean columns, within ``max_difference`` either way (instead of within ``max_difference`` of 0).
 
     Returns
     -------
@@ -325,10 +340,10 @@ def estimate_side_shifts(mask: np.ndarray, color: np.ndarray, *, max_shift: floa
         yy = ys[None, :]
         return (g[yy, c0] + g[yy, c1]).mean(axis=1)
 
-    g = edge_strength(color)
+    g = edge_strength(color) if edges is None else edges
     ys, xs, xb = boundary(left_edge, right_edge)
     # the search range, and a wider one that only checks that the true offset is not beyond it
-    reach = max(4.0 * max_shift, 48.0)
+    reach = max(4.0 * max_shift, 48.0) if refuse_far else max_shift
     shifts = np.arange(-reach, reach + 1e-9, step)
     in_range = np.abs(shifts) <= max_shift + 1e-9
     shifts_in = shifts[in_range]
@@ -341,8 +356,8 @@ def estimate_side_shifts(mask: np.ndarray, color: np.ndarray, *, max_shift: floa
             curves.append(np.zeros(len(shifts_in)))
             continue
         wide = scores(g, ys[sel], xb[sel], shifts)
-        outside = int(np.argmax(np.where(in_range, -np.inf, wide)))
-        if wide[outside] > FAR_SHIFT_MARGIN * wide[in_range].max():
+        outside = int(np.argmax(np.where(in_range, -np.inf, wide))) if refuse_far else 0
+        if refuse_far and wide[outside] > FAR_SHIFT_MARGIN * wide[in_range].max():
             # the colour edges fit far better beyond the search range: a wrong calibration, not the few
             # pixels eq. 5.1 corrects (a search that just stopped at its limit would cut the person)
             side = "left" if not out else "right"
@@ -356,7 +371,8 @@ def estimate_side_shifts(mask: np.ndarray, color: np.ndarray, *, max_shift: floa
         out += [0.0, float(xs[sel].mean())]
     # the two sides together: the best sum of their scores among shift pairs no more than max_difference apart
     joint = curves[0][:, None] + curves[1][None, :]
-    joint[np.abs(shifts_in[:, None] - shifts_in[None, :]) > max_difference + 1e-9] = -np.inf
+    expected = 0.0 if expected_slope is None else expected_slope * (out[3] - out[1])
+    joint[np.abs(shifts_in[None, :] - shifts_in[:, None] - expected) > max_difference + 1e-9] = -np.inf
     picks = np.unravel_index(int(np.argmax(joint)), joint.shape)
     for k, (score, best) in enumerate(zip(curves, picks)):
         s = shifts_in[best]
@@ -435,8 +451,9 @@ def check_person_in_color_view(capture: Capture) -> None:
 
 def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True, max_shift: float = 10.0,
                shift_step: float = 0.5, max_side_difference: float = 4.0, second_person_fraction: float = 0.2,
-               max_hole_fraction: float = 0.02,
-               fill_radius: Optional[float] = None) -> RoughMask:
+               max_hole_fraction: float = 0.02, fill_radius: Optional[float] = None,
+               max_row_shift: float = 10.0, max_row_difference: float = 1.0,
+               row_slope_from_columns: bool = True, row_rounds: int = 2) -> RoughMask:
     """Map the body mask into the color image and apply the rough contour shift (eq. 5.1).
 
     Parameters
@@ -459,7 +476,29 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
         See :func:`clean_person`.
     fill_radius : float or None
         See :func:`splat_to_color`; None = from the color/depth size ratio.
-
+    max_row_shift, max_row_difference : float
+        With ``estimate_shift`` and ``max_row_shift > 0``, the same estimate along the rows (not in the
+        dissertation), within ``±max_row_shift``: the upward shift of the column-shifted mask's top-facing
+        edges in the top third of the person's rows and of its bottom-facing edges in the bottom third, and
+        the line through the two applied before the column shift (which is then estimated again: a vertical
+        offset also moves a slanted edge, a leg, sideways). A colour camera whose focal length differs from
+        the calibration's by a fraction ``s`` moves the mapped mask by ``s`` pixels per pixel from the
+        principal point along both axes: eq. 5.1 corrects the columns, and without the rows the head and
+        the feet kept up to 5 px of background (of floor, under the feet) in the rough mask, on simulated
+        participants of both populations.
+    row_slope_from_columns : bool
+        The two row shifts differ by the column line's slope times their distance, within
+        ``max_row_difference`` pixels (the same focal-length error); otherwise by at most
+        ``max_row_difference``. The feet's bottom edges over a floor of their own colour give a flat score,
+        and the slope keeps them from the top's shift.
+    row_rounds : int
+        Rows, then columns, this many times: the first column estimate also sees the rows' offset (on
+        slanted edges), so its slope misleads the first row estimate (a body index 3 px low read 4.3 px).
+        With 2 rounds, ``max_row_difference`` 1 and ``SilhouetteParams.subpixel_reach`` 2.5, on the tuning
+        population and on the tuning seeds 3 and 5 of the evaluation generator (tuning photographs; 19 of
+        20 participants, one is refused as misaligned): mean Diff 0.309 -> 0.299 and 0.337 -> 0.308 px, the
+        largest gap within 3 px on 1 -> 5 and 1 -> 7 participants. One round: 0.292 / 0.307 px, 8 and 4
+        participants; ``max_row_difference`` 2 / 3 px or a free slope (4 / 8 px apart) gave larger gaps.
     Returns
     -------
     RoughMask
@@ -493,18 +532,41 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
     cols = np.nonzero(person0.any(axis=0))[0]
     j_min, j_max = float(cols[0]), float(cols[-1])
     j_diff = max(j_max - j_min, 1.0)
-    if estimate_shift:
-        s_l, x_l, s_r, x_r = estimate_side_shifts(person0, capture.color, max_shift=max_shift, step=shift_step,
-                                                  max_difference=max_side_difference)
+    edges = edge_strength(capture.color) if estimate_shift else None
+
+    def column_line(person):
+        if not estimate_shift:
+            return r * (0.5 * j_diff - j_min) / j_diff, r / j_diff  # eq. 5.1
+        s_l, x_l, s_r, x_r = estimate_side_shifts(person, capture.color, max_shift=max_shift, step=shift_step,
+                                                  max_difference=max_side_difference, edges=edges)
         b = (s_r - s_l) / (x_r - x_l) if x_r - x_l >= 1.0 else 0.0
-        a = s_l - b * x_l
         if abs(b) >= 0.5:  # not a shift line of eq. 5.1's kind (a sliver of a person): one constant shift
-            b, a = 0.0, 0.5 * (s_l + s_r)
-    else:
-        b = r / j_diff  # eq. 5.1
-        a = r * (0.5 * j_diff - j_min) / j_diff
+            return 0.5 * (s_l + s_r), 0.0
+        return s_l - b * x_l, b
+
+    a, b = column_line(person0)
+    person_r, depth_r = person0, depth
+    row_line = (0.0, 0.0)
+    for _ in range(row_rounds if estimate_shift and max_row_shift > 0 else 0):
+        # the same estimate along the rows, on the transposed images ("left" is the top, "right" the
+        # bottom) of the column-shifted mask; then the columns again on the row-shifted one: a vertical
+        # offset also moves a slanted edge (a leg, an arm) sideways, which the column estimate took for its own
+        t_shift, y_t, b_shift, y_b = estimate_side_shifts(
+            shift_columns(person0, a, b, False).T, capture.color.transpose(1, 0, 2), max_shift=max_row_shift,
+            step=shift_step, max_difference=max_row_difference, edges=edges.T, refuse_far=False,
+            expected_slope=b if row_slope_from_columns else None)
+        bv = (b_shift - t_shift) / (y_b - y_t) if y_b - y_t >= 1.0 else 0.0
+        av = t_shift - bv * y_t
+        if abs(bv) >= 0.5:
+            av, bv = 0.5 * (t_shift + b_shift), 0.0
+        row_line = (float(av), float(bv))
+        person_r = np.ascontiguousarray(shift_columns(person0.T, av, bv, False).T)
+        a, b = column_line(person_r)
+    if row_line != (0.0, 0.0):
+        depth_r = np.ascontiguousarray(shift_columns(depth.T, *row_line, np.nan).T)
+    person0 = person_r
     mask = shift_columns(person0, a, b, False)
-    depth_s = shift_columns(depth, a, b, np.nan)
+    depth_s = shift_columns(depth_r, a, b, np.nan)
     ys, xs = np.nonzero(mask)
     if len(xs) == 0:
         raise HumanModelError("no person in the body mask after the rough contour shift")
@@ -512,4 +574,4 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
         raise HumanModelError("the person touches the image border; expected the whole person inside the "
                               "color image with background around them")
     return RoughMask(mapped=mapped, mask=mask, depth=depth_s, shift_line=(float(a), float(b)),
-                     shift_left=float(a + b * j_min), shift_right=float(a + b * j_max))
+                     shift_left=float(a + b * j_min), shift_right=float(a + b * j_max), row_shift_line=row_line)

@@ -86,6 +86,12 @@ class SilhouetteParams:
         on by default because pixel centres sit on average half a pixel inside
         the 0.5 iso-line of the alpha, a quantisation bias the benchmark's
         sub-pixel ground truth measures. Order, count and normals are unchanged.
+    subpixel_reach : float
+        The farthest a contour pixel moves to the crossing (pixels). 2.5: eq. 5.2's radius-5 smoothing
+        shortens a fingertip or a toe by 2-3 px (the true matte through the same post-process loses 2.2 to
+        2.8 px there), more than the 1.5 px reach of before could give back. With one round of the row
+        shift, tuning population and tuning seeds 3 and 5: participants with the largest gap within 3 px
+        6 -> 8 and 3 -> 4, mean Diff 0.294 -> 0.292 and 0.309 -> 0.307 px; 3.5 gave the same figures.
     subpixel_sigma, subpixel_level : float
         The sub-pixel crossing is found on the matte smoothed with a Gaussian
         of ``subpixel_sigma`` pixels (not eq. 5.2's radius-5 window, whose
@@ -151,6 +157,8 @@ class SilhouetteParams:
         still measures. 0 turns it off. Tuning seeds 3 and 5: largest contour
         gap 27.8 -> 7.6 and 19.2 -> 13.9 px; on the sample capture the hands'
         largest gap 11.8 -> 2.5 px.
+    max_row_shift, max_row_difference, row_slope_from_columns
+        The shift of eq. 5.1 estimated along the rows as well (see :func:`.rough_mask.rough_mask`).
     hand_floor_core_px : int
         Within the hands' disks the matte is also raised to 1 on the rough
         mask eroded by this many pixels (instead of ``depth_core_px``) where the
@@ -182,6 +190,7 @@ class SilhouetteParams:
     subpixel: bool = True
     subpixel_sigma: float = 0.8
     subpixel_level: float = 0.484
+    subpixel_reach: float = 2.5
     keep_depth_parts: bool = True
     depth_core_px: int = 2
     depth_gap_m: float = 0.3
@@ -199,6 +208,9 @@ class SilhouetteParams:
     hand_grow_m: float = 0.05
     hand_grow_tolerance_m: float = 0.05
     hand_floor_core_px: int = 1
+    max_row_shift: float = 10.0
+    max_row_difference: float = 1.0
+    row_slope_from_columns: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -313,7 +325,8 @@ _PART_OF_JOINT = {"HandLeft": "left hand", "WristLeft": "left hand", "HandRight"
                   "HipCenter": "body", "Spine": "body"}
 
 
-def _joints_in_color(capture: Capture, shift_line: tuple = (0.0, 0.0)) -> dict:
+def _joints_in_color(capture: Capture, shift_line: tuple = (0.0, 0.0), row_shift_line: tuple = (0.0, 0.0)
+                     ) -> dict:
     """Tracked joints projected into the color image, ``name -> (2,)`` pixels (empty without joints or calibration).
 
     ``shift_line`` ``(a, b)``: the rough mask's leftward shift ``a + b x``, applied to the joints too so they
@@ -331,7 +344,8 @@ def _joints_in_color(capture: Capture, shift_line: tuple = (0.0, 0.0)) -> dict:
     except HumanModelError:
         return {}
     a, b = shift_line
-    xy = np.column_stack([xy[:, 0] - (a + b * xy[:, 0]), xy[:, 1]])
+    av, bv = row_shift_line
+    xy = np.column_stack([xy[:, 0] - (a + b * xy[:, 0]), xy[:, 1] - (av + bv * xy[:, 1])])
     names = [n for n, u in zip(JOINT_NAMES, used) if u]
     return dict(zip(names, xy))
 
@@ -638,7 +652,7 @@ def _contour_of_person(mask: np.ndarray, alpha: np.ndarray, *, params: Silhouett
         # the iso-line inward wherever the outline curves (every limb)
         fine = cv2.GaussianBlur(np.asarray(alpha, np.float32), (0, 0), params.subpixel_sigma) \
             if params.subpixel_sigma > 0 else np.asarray(alpha, np.float32)
-        pts = _contour.refine_subpixel(pts, normals, fine, level=params.subpixel_level)
+        pts = _contour.refine_subpixel(pts, normals, fine, level=params.subpixel_level, reach=params.subpixel_reach)
     return pts, normals
 
 
@@ -651,7 +665,9 @@ def rough_silhouette(capture: Capture, *, params: SilhouetteParams = SilhouetteP
     return rough_mask(capture, r=params.shift_r, estimate_shift=params.estimate_shift, max_shift=params.max_shift,
                       shift_step=params.shift_step, max_side_difference=params.max_side_difference,
                       second_person_fraction=params.second_person_fraction,
-                      max_hole_fraction=params.max_hole_fraction)
+                      max_hole_fraction=params.max_hole_fraction, max_row_shift=params.max_row_shift,
+                      max_row_difference=params.max_row_difference,
+                      row_slope_from_columns=params.row_slope_from_columns)
 
 
 def extract_silhouette(capture: Capture, *, params: SilhouetteParams = SilhouetteParams(),
@@ -684,7 +700,7 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
     t0 = time.perf_counter()
     rough = rough_silhouette(capture, params=params)
     # the joints, where they meet the shifted mask, and the hand and foot disks: once for every step below
-    joints_xy = _joints_in_color(capture, rough.shift_line)
+    joints_xy = _joints_in_color(capture, rough.shift_line, rough.row_shift_line)
     px = _pixels_per_metre(capture, rough)
     hands, ends = _end_part_disks(joints_xy, rough.mask.shape, px, params.end_region_m)
     if params.hand_grow_m > 0 and hands.any():

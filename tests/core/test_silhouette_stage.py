@@ -98,7 +98,7 @@ def test_silhouette_one_sides_lookalike_background_does_not_pull_its_shift_away(
         if len(xs) and xs[0] < cols[0] + (cols[-1] - cols[0]) / 3:
             color[y, max(0, xs[0] - 6):xs[0]] = color[y, xs[0] + 1]
     cap = dataclasses.replace(cap, color=color)
-    alone = rough_mask(cap, estimate_shift=True, max_side_difference=100.0)
+    alone = rough_mask(cap, estimate_shift=True, max_side_difference=100.0, max_row_shift=0.0)
     assert abs(alone.shift_left - alone.shift_right) > 8
     r = rough_mask(cap, estimate_shift=True)
     assert r.shift_left == pytest.approx(3.0, abs=0.75)
@@ -307,3 +307,25 @@ def test_silhouette_keeps_a_finger_the_depth_sees_in_the_background_colours():
     # without the hands' core (and without putting lost pieces back) the matte loses much of it
     lost = extract_silhouette(cap, params=SilhouetteParams(hand_floor_core_px=0, lost_part_px=10 ** 6), seed=1)
     assert lost.mask[finger].mean() < 0.8
+
+
+def test_silhouette_rough_mask_rows_shift_like_its_columns():
+    # the body index lands 3 px low and 2 px right of the colour image's person (a colour camera off along both
+    # axes): the row shift is estimated like eq. 5.1's column shift, and the head and the feet meet the colour
+    cap, alpha = _capture(shift=2)
+    true = alpha >= 0.5
+    body = np.zeros_like(true)
+    body[3:, 2:] = true[:-3, :-2]
+    cap = dataclasses.replace(cap, body_index=body, depth=np.where(body, 2000, 3500).astype(np.uint16))
+    r = rough_mask(cap)
+    assert r.row_shift_line[0] == pytest.approx(3.0, abs=0.75) and abs(r.row_shift_line[1]) < 0.02
+    assert r.shift_left == pytest.approx(2.0, abs=0.75) and r.shift_right == pytest.approx(2.0, abs=0.75)
+    rows, true_rows = np.nonzero(r.mask.any(axis=1))[0], np.nonzero(true.any(axis=1))[0]
+    assert abs(rows[0] - true_rows[0]) <= 1 and abs(rows[-1] - true_rows[-1]) <= 1
+    # without the row estimate the mask keeps its 3 px
+    fixed = rough_mask(cap, max_row_shift=0.0)
+    assert fixed.row_shift_line == (0.0, 0.0)
+    assert np.nonzero(fixed.mask.any(axis=1))[0][-1] - true_rows[-1] >= 2
+    # the silhouette's projected joints move with the mask
+    s = extract_silhouette(cap, seed=1)
+    assert s.contour[:, 1].max() == pytest.approx(true_rows[-1], abs=1.5)
