@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import Optional
 
@@ -121,6 +122,10 @@ class TextureResult:
         Flat color-image index ``y * W + x`` of the pixel nearest to each
         texel's (retouched) sample position, for observed and mirrored texels;
         -1 elsewhere (pull-push and gutter). For evaluation and debugging.
+    baked : BakeMaps
+        The per-texel maps at the side the bake computed them at: ``confidence``,
+        ``observed``, ``filled``, ``mirrored`` and ``source_pixel`` are made from
+        them (nearest texel) when first read.
     params : TextureParams
     timings : dict of str to float
         Seconds: ``layout`` (the UV rasterisation, or only a hash when cached), ``projection``, ``retouching``,
@@ -130,17 +135,58 @@ class TextureResult:
     camera_uv: np.ndarray
     visible: np.ndarray
     atlas: np.ndarray
-    confidence: np.ndarray
-    observed: np.ndarray
-    filled: np.ndarray
-    mirrored: np.ndarray
-    source_pixel: np.ndarray
+    baked: BakeMaps
     params: TextureParams
     timings: dict
 
     @property
     def size(self) -> int:
         return int(self.atlas.shape[0])
+
+    # The per-texel maps at the atlas' side, made from ``baked`` on first use (nearest texel): the pipeline
+    # delivers the atlas, and only evaluation and debugging read these (tens of megabytes at 2048²).
+    @functools.cached_property
+    def confidence(self) -> np.ndarray:
+        return _nearest_up(self.baked.confidence, self.size)
+
+    @functools.cached_property
+    def observed(self) -> np.ndarray:
+        return _nearest_up(self.baked.observed, self.size)
+
+    @functools.cached_property
+    def filled(self) -> np.ndarray:
+        return _nearest_up(self.baked.island & ~self.baked.observed, self.size)
+
+    @functools.cached_property
+    def mirrored(self) -> np.ndarray:
+        return _nearest_up(self.baked.mirrored, self.size)
+
+    @functools.cached_property
+    def source_pixel(self) -> np.ndarray:
+        return _nearest_up(self.baked.source_pixel, self.size)
+
+
+@dataclasses.dataclass(frozen=True)
+class BakeMaps:
+    """The per-texel maps of a bake at the side it was computed at (``texture.bake_side``), row 0 = top.
+
+    :class:`TextureResult`'s ``confidence``, ``observed``, ``filled``, ``mirrored`` and
+    ``source_pixel`` are these resized up to the atlas' side by nearest texel.
+
+    Attributes
+    ----------
+    confidence : (S, S) float32
+    observed, mirrored : (S, S) bool
+    island : (S, S) bool
+        Texels of the UV layout (``observed`` and the filled texels).
+    source_pixel : (S, S) int32
+    """
+
+    confidence: np.ndarray
+    observed: np.ndarray
+    mirrored: np.ndarray
+    island: np.ndarray
+    source_pixel: np.ndarray
 
 
 
@@ -228,7 +274,10 @@ _NEAREST_CV_TYPES = (np.dtype(bool), np.dtype(np.uint8), np.dtype(np.int32), np.
 
 
 def _nearest_up(image: np.ndarray, size: int) -> np.ndarray:
-    """A square map resized up to ``size`` by nearest texel (each output texel takes the one it lies in)."""
+    """A square map resized up to ``size`` by nearest texel (each output texel takes the one it lies in);
+    the map itself when it has that size."""
+    if image.shape[0] == size:
+        return image
     if size % image.shape[0] == 0:  # the usual case, a power-of-two factor: whole rows and columns repeated
         f = size // image.shape[0]
         if image.dtype in _NEAREST_CV_TYPES:  # OpenCV's nearest resize by a whole factor repeats them the same way
@@ -411,16 +460,14 @@ def bake_texture(vertices_camera: np.ndarray, face_vertex_counts: np.ndarray, fa
     island = layout.island
     confidence = scatter(conf_t, 0.0, np.float32)
     source = scatter(np.where(known_t, spix, -1).astype(np.int32), -1, np.int32)
-    if out_size != S:  # baked at what the camera resolves, shown at the asked size
+    if out_size != S:  # baked at what the camera resolves, shown at the asked size (the maps when read)
         atlas = cv2.resize(atlas, (out_size, out_size), interpolation=cv2.INTER_LINEAR)
-        observed, mirrored, island, confidence, source = (_nearest_up(a, out_size) for a in (
-            observed, mirrored, island, confidence, source))
-    filled = island & ~observed
     timings["baking"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
-    return TextureResult(camera_uv=camera_uv, visible=visible, atlas=atlas, confidence=confidence,
-                         observed=observed, filled=filled, mirrored=mirrored, source_pixel=source, params=params,
-                         timings=timings)
+    return TextureResult(camera_uv=camera_uv, visible=visible, atlas=atlas,
+                         baked=BakeMaps(confidence=confidence, observed=observed, mirrored=mirrored, island=island,
+                                        source_pixel=source),
+                         params=params, timings=timings)
 
 
 
