@@ -41,6 +41,7 @@ import scipy.sparse.linalg as spla
 
 from .camera import project_points
 from .mesh import vertex_normals
+from .untangle import unique_edges
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,8 +121,7 @@ def move_along_rays(points_cam: np.ndarray, offsets: np.ndarray) -> np.ndarray:
 
 def mesh_laplacian(n_vertices: int, triangles: np.ndarray) -> sp.csr_matrix:
     """The mesh's graph Laplacian ``D - A`` over its unique edges, (V, V) CSR."""
-    e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = unique_edges(triangles)
     a = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n_vertices, n_vertices))
     a = (a + a.T).tocsr()
     return (sp.diags(np.asarray(a.sum(axis=1)).ravel()) - a).tocsr()
