@@ -32,7 +32,7 @@ from .measurements import (BodyMeasures, camera_stretch, color_focal_error, deri
                            model_at_size)
 from .plausibility import PlausibilityParams, check_capture
 from .pose import PoseParams, match_pose, template_pose_ranges
-from . import reshaping
+from . import memory, reshaping
 from .reshaping import ReshapeParams, ReshapeResult, template_encoding
 from .rough_mask import check_person_in_color_view
 from .silhouette import Silhouette, SilhouetteParams, extract_silhouette, rough_silhouette
@@ -42,6 +42,10 @@ from .work_budget import WorkBudget, working_capture
 
 if TYPE_CHECKING:  # imported where it is used: only the shipped template has one
     from .body_prior import ShapeSpace
+
+# A run touches a few hundred megabytes of new arrays: none of them stalls on the kernel's huge-page
+# compaction (memory.py; the first Build of a process ran 0.4-0.9 s faster without).
+memory.avoid_hugepage_stalls()
 
 #: Stage names in order, with the status text shown while each runs.
 STAGES = (
