@@ -110,3 +110,17 @@ def test_unread_feet_keep_their_depth_when_their_readings_are_off(prepared, temp
     assert np.median(read.offsets[feet]) > 0.02, np.median(read.offsets[feet])
     assert np.abs(unread.offsets[feet]).max() < 0.005, np.abs(unread.offsets[feet]).max()
     assert not (unread.weights[feet] > 0).any() and np.isnan(unread.observed[feet]).all()
+
+
+def test_mesh_laplacian_is_degree_minus_adjacency_over_unique_edges():
+    from humanmodel_addon.core.depth_surface import mesh_laplacian
+
+    rng = np.random.default_rng(7)
+    tris = np.array([[0, 1, 2], [0, 2, 3], [2, 1, 4], [3, 2, 5]])[rng.permutation(4)]  # shared edges, any order
+    n = 7                                                                              # vertex 6 in no face
+    L = mesh_laplacian(n, tris).toarray()
+    A = np.zeros((n, n))
+    for a, b, c in tris:
+        for i, j in ((a, b), (b, c), (c, a)):
+            A[i, j] = A[j, i] = 1.0
+    assert np.array_equal(L, np.diag(A.sum(axis=1)) - A)

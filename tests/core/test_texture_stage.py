@@ -359,3 +359,24 @@ def test_texture_baked_at_what_the_camera_resolves_then_shown_at_the_asked_size(
     assert texture.bake_side(2048, (415, 739)) == 1024
     assert texture.bake_side(512, (480, 640)) == 512
     assert texture.bake_side(2048, (480, 640), texture.TextureParams(bake_size=256)) == 256
+
+
+def test_texture_maps_at_the_asked_size_are_the_bakes_maps_made_when_read():
+    verts, counts, fv, fuv = _front_and_hidden()
+    rng = np.random.default_rng(4)
+    img = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+    res = texture.bake_texture(verts, counts, fv, fuv, img, K, size=128, params=texture.TextureParams(bake_size=64))
+    baked = res.baked
+    assert baked.observed.shape == (64, 64) and res.atlas.shape == (128, 128, 3)
+    assert "observed" not in vars(res)  # nothing at the asked size until it is read
+
+    def up(a):
+        return np.repeat(np.repeat(a, 2, axis=0), 2, axis=1)
+
+    for name in ("confidence", "observed", "mirrored", "source_pixel"):
+        assert np.array_equal(getattr(res, name), up(getattr(baked, name))), name
+        assert getattr(res, name).dtype == getattr(baked, name).dtype
+    assert np.array_equal(res.filled, up(baked.island & ~baked.observed))
+    assert res.observed is res.observed  # made once
+    same = texture.bake_texture(verts, counts, fv, fuv, img, K, size=64, params=texture.TextureParams(bake_size=64))
+    assert same.observed is same.baked.observed and np.array_equal(same.filled, same.baked.island & ~same.baked.observed)
