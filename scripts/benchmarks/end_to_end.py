@@ -6,10 +6,18 @@ pipeline as shipped, texture at 2048² included:
 - **warm process**: the template prepared once (as in Blender after the first
   build, or the batch script after its first capture); per capture the wall
   time of ``pipeline.run`` with its stage split.
-- **fresh process, warm cache**: a new Python per capture (interpreter start,
-  imports, the template's encoding and UV layout loaded from the cache on disk,
-  the capture loaded from its folder, the run); what a user's first Build in a
-  new Blender session or one batch process per capture costs.
+- **fresh process, warm cache**: a new Python per capture of the population
+  (interpreter start, imports, the template's encoding and UV layout loaded from
+  the cache on disk, the capture loaded from its folder, the run); what a user's
+  first Build in a new Blender session or one batch process per capture costs.
+  The disk caches are warm as they are for an installed extension after its first
+  use: one uncounted fresh run first fills the template cache, the system's file
+  cache and the add-on's bytecode cache (a temporary ``PYTHONPYCACHEPREFIX``;
+  ``PYTHONDONTWRITEBYTECODE`` is dropped for these processes, since a shell that
+  sets it would have every fresh process compile the add-on's modules again,
+  about 0.1 s that no installed extension pays). Beside each wall time, the CPU
+  seconds of that process (user + system): the figure to compare changes by on
+  a machine with other load.
 - **Blender's main thread** during a modal Build of the sample capture (the bpy wheel, headless): the
   operator's own ``modal`` called with timer events every 20 ms while the
   stages run on the worker; the longest main-thread block is the longest
@@ -22,7 +30,9 @@ pipeline as shipped, texture at 2048² included:
 from __future__ import annotations
 
 import json
+import os
 import pathlib
+import resource
 import statistics
 import subprocess
 import sys
@@ -39,8 +49,8 @@ MOONSHOT_WARM_S = 0.5
 GOAL_FRESH_S = 2.0
 GOAL_BLOCK_S = 0.1
 GOAL_CANCEL_S = 0.2
-#: Fresh processes started (each costs several seconds on 2 cores).
-FRESH_COUNT = 4
+#: Fresh processes started at most, one per participant (about 2 s each on 2 cores), after one uncounted one.
+FRESH_COUNT = 10
 TICK_S = 0.02
 
 _FRESH_SCRIPT = r"""
@@ -74,14 +84,30 @@ def _warm(ctx, people) -> list[dict]:
             continue
     rows = []
     for i, (capture, _) in enumerate(people):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             result = pipeline.run(capture, prep)
         except HumanModelError as err:
             rows.append({"participant": i, "error": str(err)})
             continue
-        rows.append({"participant": i, "wall_s": time.perf_counter() - t0, "stages": dict(result.timings)})
+        rows.append({"participant": i, "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+                     "stages": dict(result.timings)})
     return rows
+
+
+def _fresh_process(ctx, cache: pathlib.Path, folder: pathlib.Path, env: dict) -> dict:
+    """One fresh Python running the pipeline on the capture in ``folder``: wall and CPU seconds and its split."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    run = subprocess.run([sys.executable, "-c", _FRESH_SCRIPT, str(ctx.repo_root), str(cache), str(folder)],
+                         capture_output=True, text=True, timeout=600, env=env)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    lines = [ln for ln in run.stdout.splitlines() if ln.startswith("RESULT ")]
+    if run.returncode != 0 or not lines:
+        return {"error": (run.stderr.strip().splitlines() or ["no output"])[-1]}
+    return {"wall_s": wall, "cpu_s": cpu, **json.loads(lines[0][len("RESULT "):])}
 
 
 def _fresh(ctx, people) -> list[dict]:
@@ -91,18 +117,15 @@ def _fresh(ctx, people) -> list[dict]:
     prepared(ctx)  # the cache on disk is warm
     rows = []
     with tempfile.TemporaryDirectory(prefix="hm-e2e-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+        env["PYTHONPYCACHEPREFIX"] = str(pathlib.Path(tmp) / "bytecode")
+        folders = []
         for i, (capture, _) in enumerate(people[:FRESH_COUNT]):
-            folder = pathlib.Path(tmp) / f"p{i}"
-            save_capture(capture, folder)
-            t0 = time.perf_counter()
-            run = subprocess.run([sys.executable, "-c", _FRESH_SCRIPT, str(ctx.repo_root), str(cache), str(folder)],
-                                 capture_output=True, text=True, timeout=600)
-            wall = time.perf_counter() - t0
-            lines = [ln for ln in run.stdout.splitlines() if ln.startswith("RESULT ")]
-            if run.returncode != 0 or not lines:
-                rows.append({"participant": i, "error": (run.stderr.strip().splitlines() or ["no output"])[-1]})
-                continue
-            rows.append({"participant": i, "wall_s": wall, **json.loads(lines[0][len("RESULT "):])})
+            folders.append(pathlib.Path(tmp) / f"p{i}")
+            save_capture(capture, folders[-1])
+        _fresh_process(ctx, cache, folders[0], env)   # uncounted: fills the bytecode and file caches
+        for i, folder in enumerate(folders):
+            rows.append({"participant": i, **_fresh_process(ctx, cache, folder, env)})
     return rows
 
 
@@ -182,10 +205,15 @@ def run(ctx) -> Section:
     ok_fresh = [r for r in fresh if "wall_s" in r]
     warm_median = statistics.median(r["wall_s"] for r in ok_warm) if ok_warm else float("nan")
     fresh_median = statistics.median(r["wall_s"] for r in ok_fresh) if ok_fresh else float("nan")
+    warm_cpu_median = statistics.median(r["cpu_s"] for r in ok_warm) if ok_warm else float("nan")
+    fresh_cpu_median = statistics.median(r["cpu_s"] for r in ok_fresh) if ok_fresh else float("nan")
     stage_names = list(ok_warm[0]["stages"]) if ok_warm else []
     stage_medians = {s: statistics.median(r["stages"][s] for r in ok_warm) for s in stage_names}
     rows = {"warm_median_s": warm_median, "warm_max_s": max((r["wall_s"] for r in ok_warm), default=float("nan")),
-            "fresh_median_s": fresh_median, "warm_stage_median_s": stage_medians,
+            "warm_median_cpu_s": warm_cpu_median,
+            "fresh_median_s": fresh_median, "fresh_count": len(ok_fresh), "fresh_median_cpu_s": fresh_cpu_median,
+            "fresh_max_s": max((r["wall_s"] for r in ok_fresh), default=float("nan")),
+            "warm_stage_median_s": stage_medians,
             "warm": warm, "fresh": fresh, "warm_failed": len(warm) - len(ok_warm),
             "goal_warm_median_s": GOAL_WARM_S, "moonshot_warm_median_s": MOONSHOT_WARM_S,
             "goal_fresh_median_s": GOAL_FRESH_S, "goal_main_thread_max_block_s": GOAL_BLOCK_S,
@@ -206,8 +234,11 @@ def run(ctx) -> Section:
         ["warm process, median wall per capture (s)", warm_median, f"≤ {GOAL_WARM_S} (moonshot {MOONSHOT_WARM_S})",
          met(warm_median, GOAL_WARM_S)],
         ["warm process, slowest capture (s)", rows["warm_max_s"], "", ""],
+        ["  … median CPU per capture (s, all the process' threads)", warm_cpu_median, "", ""],
         [f"fresh process, warm cache, median wall (s, {len(ok_fresh)} captures)", fresh_median, f"≤ {GOAL_FRESH_S}",
          met(fresh_median, GOAL_FRESH_S)],
+        ["  … slowest fresh process (s)", rows["fresh_max_s"], "", ""],
+        ["  … median CPU of a fresh process (s, user + system)", fresh_cpu_median, "", ""],
         ["Blender main thread, longest block during a warm modal Build (s)",
          rows.get("main_thread_max_block_s", float("nan")), f"≤ {GOAL_BLOCK_S}",
          met(rows.get("main_thread_max_block_s", float("nan")), GOAL_BLOCK_S)],
