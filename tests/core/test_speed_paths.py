@@ -1,5 +1,6 @@
 """The speed paths of issue 22 give the same results as the plain code they replace."""
 import dataclasses
+import pickle
 
 import numpy as np
 
@@ -86,16 +87,24 @@ def test_speed_decode_split_cache_and_carried_gradient_change_nothing():
     A = V[anchors] * np.array([1.2, 0.9, 1.05])
     params = mv.MeanValueParams(schedule="fast", direct=True, final_gn_iterations=8, refactor_steps=2,
                                 secant_memory=4)
-    decoding._SPLITS.clear()
     first = mv.decode(enc, A, params=params)
-    again = mv.decode(enc, A, params=params)          # the split comes from the cache
+    kept = enc.full_objective
+    again = mv.decode(enc, A, params=params)          # the objective and its split are kept with the encoding
+    assert enc.full_objective is kept and kept.split() is kept.split()
     assert np.array_equal(first.vertices, again.vertices) and first.g == again.g
+    sent = pickle.loads(pickle.dumps(enc))            # a copy sent to a worker carries no objective...
+    assert "full_objective" not in vars(sent) and "full_objective" in vars(enc)
+    third = mv.decode(sent, A, params=params)         # ... and makes the same one
+    assert np.array_equal(first.vertices, third.vertices) and first.g == third.g
     free = np.ones(len(V), bool)
     free[anchors] = False
+    assert np.array_equal(kept.free, free) and not kept.free.flags.writeable
     X = first.vertices + 0.01 * rng.normal(size=V.shape) * free[:, None]
-    one = decoding.Objective(enc.full_rings(), free).restricted(X)
-    two = decoding.Objective(enc.full_rings(), free).restricted(first.vertices)
+    one = kept.restricted(X)
+    two = kept.restricted(first.vertices)
     assert one.rs is two.rs and one.constant == two.constant   # the anchors' own rings did not move
+    fresh = decoding.Objective(enc.full_rings(), free).restricted(X)
+    assert np.array_equal(fresh.rs.owners, one.rs.owners) and fresh.value(X) == one.value(X)
     # a line search that brings the gradient back gives the same step and the gradient at it
     step = 0.01 * rng.normal(size=(int(free.sum()), 3))
     got: list = []

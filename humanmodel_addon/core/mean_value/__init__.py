@@ -12,6 +12,7 @@ the anchors.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import os
 import time
@@ -192,6 +193,20 @@ class Encoding:
     def removed_rows(self, t: int) -> np.ndarray:
         return self.rm_rows[self.rm_ptr[t]:self.rm_ptr[t + 1]]
 
+    @functools.cached_property
+    def full_objective(self) -> decoding.Objective:
+        """G(V') of eq. 3.21 on the full mesh with every non-anchor vertex free, made on first use and kept
+        with this encoding: its split into the rings the unknowns touch and the rest is made once."""
+        free = np.ones(self.vertices.shape[0], dtype=bool)
+        free[self.anchor_indices] = False
+        free.flags.writeable = False
+        return decoding.Objective(self.full_rings(), free)
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state.pop("full_objective", None)   # made again where it is needed, not sent along
+        return state
+
 
 @dataclasses.dataclass(frozen=True)
 class DecodeResult:
@@ -370,11 +385,10 @@ def decode(enc: Encoding, anchor_positions, *, params: MeanValueParams = MeanVal
         raise HumanModelError(f"anchor_positions have shape {A.shape}; expected finite "
                               f"({enc.anchor_indices.size}, 3) in the order of anchor_indices")
     V = enc.vertices.shape[0]
-    free = np.ones(V, dtype=bool)
-    free[enc.anchor_indices] = False
+    full_obj = enc.full_objective
+    free = full_obj.free
     timings = {"setup": 0.0, "splits": 0.0, "intermediate": 0.0, "final": 0.0}
     history: list = []
-    full_obj = decoding.Objective(enc.full_rings(), free)
     size = float(np.ptp(enc.vertices, axis=0).max())
     tol = (params.g_tol * size) ** 2
 

@@ -5,8 +5,6 @@ Python loops run over solver iterations, hierarchy rounds and colour classes.
 """
 from __future__ import annotations
 
-import threading
-
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -38,6 +36,7 @@ class Objective:
         self._col = col
         self._shape = (3 * rs.owners.size, 3 * self.free_idx.size)
         self._pattern = None
+        self._split = None
 
     def _csr_pattern(self):
         """The Jacobian's CSR pattern, fixed per objective and built on first use."""
@@ -97,7 +96,7 @@ class Objective:
         13.4k vertices anchored) this leaves a third of the rings, so every
         evaluation and linearisation costs a third.
         """
-        parts = _split_cached(self)
+        parts = self.split()
         if parts is None:
             return self
         live, dead = parts
@@ -119,37 +118,23 @@ class Objective:
         J = sp.csr_matrix((data, indices, indptr), shape=self._shape)
         return X[rs.owners] - F, J
 
+    def split(self):
+        """``(live, dead)`` objectives of :meth:`restricted` (constants 0), or None when all rings are live.
 
-#: The last split of an objective into the rings an unknown touches and the rest (see :func:`_split_cached`).
-_SPLITS: list = []
-_SPLITS_LOCK = threading.Lock()
-
-
-def _split_cached(obj: Objective):
-    """``(live, dead)`` objectives of :meth:`Objective.restricted` (constants 0), or None when all rings are live.
-
-    The split depends only on the encoding and which vertices are free, the same for every decode of
-    one template: the last one is kept (with the arrays it was made from, compared by identity, and
-    copies of the owners and the free mask, compared by value).
-    """
-    rs = obj.rs
-    with _SPLITS_LOCK:
-        for key, parts in _SPLITS:
-            if (key[0] is rs.ptr and key[1] is rs.ring and key[2] is rs.w and key[3] is rs.b
-                    and np.array_equal(key[4], rs.owners) and np.array_equal(key[5], obj.free)):
-                return parts
-    seg = obj.layout[0]
-    live = obj.free[rs.owners].copy()
-    np.logical_or.at(live, seg, obj.free[rs.ring])
-    if live.all():
-        parts = None
-    else:
-        parts = (Objective(rs.subset(np.nonzero(live)[0]), obj.free),
-                 Objective(rs.subset(np.nonzero(~live)[0]), obj.free))
-        parts[0]._csr_pattern()
-    with _SPLITS_LOCK:
-        _SPLITS[:] = [((rs.ptr, rs.ring, rs.w, rs.b, rs.owners.copy(), obj.free.copy()), parts)]
-    return parts
+        Made on first use and kept with this objective (so with the encoding that keeps its
+        ``full_objective``): it depends only on the rings and on which vertices are free.
+        """
+        if self._split is None:
+            rs = self.rs
+            live = self.free[rs.owners].copy()
+            np.logical_or.at(live, self.layout[0], self.free[rs.ring])
+            parts = None
+            if not live.all():
+                parts = (Objective(rs.subset(np.nonzero(live)[0]), self.free),
+                         Objective(rs.subset(np.nonzero(~live)[0]), self.free))
+                parts[0]._csr_pattern()
+            self._split = (parts,)
+        return self._split[0]
 
 
 def line_search(obj: Objective, X, step, g0, *, halvings: int, gradient: list | None = None):
