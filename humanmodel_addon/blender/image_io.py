@@ -42,14 +42,15 @@ class BlenderPixels:
 
 
 def image_from_array(name: str, image, *, pack: bool = False, non_color: bool = False,
-                     replace: bool = True) -> bpy.types.Image:
+                     replace: bool = True, png: bytes | None = None) -> bpy.types.Image:
     """A Blender image holding ``image`` (row 0 = top, as in the core), or a :class:`BlenderPixels`.
 
     An existing image called ``name`` of the same size is overwritten in
     place (so an open Image Editor keeps showing it); otherwise it is replaced.
+    ``png``: the 8-bit ``image`` already encoded as a PNG (``stage_images.png_bytes``), packed as it is.
     """
     if pack and not replace and _packs_as_png(image):
-        return _packed_png_image(name, np.asarray(image), non_color=non_color)
+        return _packed_png_image(name, np.asarray(image), non_color=non_color, png=png)
     pixels = image if isinstance(image, BlenderPixels) else BlenderPixels(image)
     h, w = pixels.height, pixels.width
     img = bpy.data.images.get(name) if replace else None
@@ -73,8 +74,8 @@ def _packs_as_png(image) -> bool:
             and image.ndim == 3 and image.shape[2] in (3, 4) and image.shape[0] > 0 and image.shape[1] > 0)
 
 
-def _packed_png_image(name: str, image: np.ndarray, *, non_color: bool) -> bpy.types.Image:
-    """A new packed image holding the 8-bit ``image`` (row 0 = top), made from a PNG of it.
+def _packed_png_image(name: str, image: np.ndarray, *, non_color: bool, png: bytes | None = None) -> bpy.types.Image:
+    """A new packed image holding the 8-bit ``image`` (row 0 = top), made from a PNG of it (``png`` when given).
 
     What ``pack()`` of a generated image gives (a packed PNG, source 'FILE', the same 8-bit pixels), without
     the float pixel buffer and Blender's own PNG encoding: OpenCV encodes the PNG several times faster, and
@@ -83,7 +84,7 @@ def _packed_png_image(name: str, image: np.ndarray, *, non_color: bool) -> bpy.t
     from ..core.stage_images import png_bytes
 
     h, w = image.shape[:2]
-    data = png_bytes(image)
+    data = png_bytes(image) if png is None else png
     img = bpy.data.images.new(name, width=w, height=h, alpha=True)
     img.pack(data=data, data_len=len(data))
     img.source = "FILE"  # as after pack(): the pixels are the packed file's

@@ -243,6 +243,8 @@ class ApplyPlan:
         Per-corner UVs of the camera-projection layer, None when not added.
     image_name : str, image_pixels : ndarray or None
         The material's image (row 0 = top), None for no material.
+    image_png : bytes or None
+        ``image_pixels`` already encoded as a PNG (the baked texture's ``atlas_png``), packed as it is.
     uv_map : str
         The UV map the material reads.
     assign_faces : bool
@@ -268,6 +270,7 @@ class ApplyPlan:
     assign_faces: bool = True
     scale: float = 1.0
     real_scale: float = 1.0
+    image_png: bytes | None = None
 
 
 def _from_template(scene_template):
@@ -366,9 +369,10 @@ def plan_apply(body: bpy.types.Object, rig: bpy.types.Object, scene_template, re
             camera_uv = None
         else:
             camera_uv = np.ascontiguousarray(mesh_io.loop_values(mesh, np.asarray(camera_uv)), np.float32)
-    image_name, pixels, uv_map = "", None, ""
+    image_name, pixels, png, uv_map = "", None, None, ""
     if tex is not None and getattr(tex, "atlas", None) is not None and scene_template.uv_layer:
         image_name, pixels = TEXTURE_IMAGE, _image_pixels(tex.atlas, "baked texture")
+        png = getattr(tex, "atlas_png", None)
         uv_map = scene_template.uv_layer
         if mesh.uv_layers.get(uv_map) is None:
             raise HumanModelError(f"the UV map {uv_map!r} the texture was baked for is gone; build again")
@@ -380,7 +384,7 @@ def plan_apply(body: bpy.types.Object, rig: bpy.types.Object, scene_template, re
     return ApplyPlan(body=body, rig=rig, vertices=new, bone_names=names, heads_local=heads_local,
                      tails_local=tails_local, camera_uv=camera_uv, image_name=image_name, image_pixels=pixels,
                      uv_map=uv_map, warnings=warnings, assign_faces=assign_faces, scale=float(sized.scale),
-                     real_scale=float(sized.real_scale))
+                     real_scale=float(sized.real_scale), image_png=png)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -500,9 +504,9 @@ def _removing_new(journal: Journal, collection) -> None:
     journal.undo_with(undo)
 
 
-def _new_image(journal: Journal, name: str, pixels) -> bpy.types.Image:
+def _new_image(journal: Journal, name: str, pixels, png: bytes | None = None) -> bpy.types.Image:
     _removing_new(journal, bpy.data.images)
-    return image_io.image_from_array(name, pixels, pack=True, replace=False)
+    return image_io.image_from_array(name, pixels, pack=True, replace=False, png=png)
 
 
 def _remove_id(collection, block) -> None:
@@ -573,7 +577,7 @@ def _write_material(journal: Journal, plan: ApplyPlan, previous: dict) -> tuple:
     if ours:
         _rename_for_replacing(journal, old)
         _rename_for_replacing(journal, _material_image(old))
-    image = _new_image(journal, plan.image_name, plan.image_pixels)
+    image = _new_image(journal, plan.image_name, plan.image_pixels, plan.image_png)
     _removing_new(journal, bpy.data.materials)
     mat = _material(image, plan.uv_map)
     if ours:

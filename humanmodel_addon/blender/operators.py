@@ -332,6 +332,8 @@ def _with_stage_images(steps, capture):
     result = yield from steps
     if result is None:
         return None, None
+    if result.texture is not None:
+        result.texture.atlas_png  # encoded here too, so Apply packs it without encoding on the main thread
     return result, {k: image_io.BlenderPixels(v) for k, v in stage_images.stage_images(result, capture).items()}
 
 

@@ -6,8 +6,6 @@ row flip), and the batch report writes them as PNG files.
 """
 from __future__ import annotations
 
-import threading
-
 import cv2
 import numpy as np
 
@@ -18,12 +16,6 @@ PREVIEW_NAMES = {"trimap": "HumanModel Trimap", "alpha": "HumanModel Alpha",
 #: One RGB colour per contour path (8 paths, ``segmentation.PATH_NAMES`` order).
 PATH_COLOURS = ((230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200),
                 (245, 130, 48), (145, 30, 180), (70, 240, 240), (240, 50, 230))
-
-
-#: The last image :func:`png_bytes` encoded (a copy) and its PNG: the batch writes ``texture.png`` and then packs
-#: the same atlas into the .blend, and encoding a 2048² atlas costs a tenth of a second.
-_LAST_PNG: list = []
-_PNG_LOCK = threading.Lock()
 
 
 def png_bytes(image: np.ndarray) -> bytes:
@@ -37,18 +29,11 @@ def png_bytes(image: np.ndarray) -> bytes:
     from .errors import HumanModelError
 
     a = np.ascontiguousarray(image)
-    with _PNG_LOCK:
-        last = _LAST_PNG[0] if _LAST_PNG else None
-    if last is not None and last[0].shape == a.shape and last[0].dtype == a.dtype and np.array_equal(last[0], a):
-        return last[1]
     code = cv2.COLOR_RGBA2BGRA if a.ndim == 3 and a.shape[2] == 4 else cv2.COLOR_RGB2BGR
     ok, buf = cv2.imencode(".png", cv2.cvtColor(a, code))
     if not ok:
         raise HumanModelError("could not encode a PNG image")
-    data = buf.tobytes()
-    with _PNG_LOCK:
-        _LAST_PNG[:] = [(a.copy(), data)]
-    return data
+    return buf.tobytes()
 
 
 def _dim(color: np.ndarray) -> np.ndarray:

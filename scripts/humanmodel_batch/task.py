@@ -273,8 +273,9 @@ def _write_images(staging: pathlib.Path, result, capture) -> dict:
     for key, img in stage_images.stage_images(result, capture).items():
         outputs.write_new_file(staging / f"{key}.png", stage_images.png_bytes(img))
         images[key] = f"{key}.png"
-    tex = getattr(result.texture, "atlas", None) if result.texture is not None else None
-    outputs.write_new_file(staging / "texture.png", stage_images.png_bytes(tex if tex is not None else capture.color))
+    atlas_png = getattr(result.texture, "atlas_png", None) if result.texture is not None else None
+    outputs.write_new_file(staging / "texture.png",
+                           atlas_png if atlas_png is not None else stage_images.png_bytes(capture.color))
     return images
 
 

@@ -19,6 +19,7 @@ os.environ.setdefault("HUMANMODEL_CACHE_DIR", str(REPO / ".cache" / "encodings")
 
 from humanmodel_addon.blender import (image_io, mesh_io, model_io, runtime, template_io,  # noqa: E402
                                       user_template)
+from humanmodel_addon.core import stage_images  # noqa: E402
 from humanmodel_addon.core.capture_formats import SAMPLE_CAPTURE  # noqa: E402
 from humanmodel_addon.core.template import evaluate_rules  # noqa: E402
 
@@ -242,13 +243,15 @@ def test_apply_with_baked_texture(template_objects):
     rng = np.random.default_rng(0)
     atlas = rng.integers(0, 256, (64, 64, 3), dtype=np.uint8)
     camera_uv = rng.random((n, 2))
-    fake = types.SimpleNamespace(camera_uv=camera_uv, visible=np.ones(n, bool), atlas=atlas)
+    png = stage_images.png_bytes(atlas)   # a result's atlas_png: packed as it is, not encoded again
+    fake = types.SimpleNamespace(camera_uv=camera_uv, visible=np.ones(n, bool), atlas=atlas, atlas_png=png)
     st.result = dataclasses.replace(st.result, texture=fake)
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}
     body, _ = _objects(scene)
     mat = body.data.materials[-1]
     tex = next(nd for nd in mat.node_tree.nodes if nd.type == "TEX_IMAGE")
     assert tex.image.packed_file is not None and tuple(tex.image.size) == (64, 64)
+    assert tex.image.packed_file.size == len(png)
     back = np.round(image_io.array_from_image(tex.image)[:, :, :3] * 255).astype(np.uint8)
     assert np.array_equal(back, atlas)
     uv_node = next(nd for nd in mat.node_tree.nodes if nd.type == "UVMAP")

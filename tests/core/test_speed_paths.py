@@ -114,20 +114,16 @@ def test_speed_decode_split_cache_and_carried_gradient_change_nothing():
     assert len(got) == 1 and np.array_equal(got[0], one.gradient(X1)[1])
 
 
-def test_speed_png_bytes_reuses_the_last_encoding_only_for_an_equal_image():
+def test_speed_png_bytes_round_trip():
     import cv2
 
     from humanmodel_addon.core import stage_images
 
     rng = np.random.default_rng(12)
     img = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
-    first = stage_images.png_bytes(img)
-    assert stage_images.png_bytes(img.copy()) is first            # an equal image: the same bytes, not encoded again
-    other = img.copy()
-    other[3, 4, 1] ^= 1
-    decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(stage_images.png_bytes(other), np.uint8), cv2.IMREAD_COLOR),
+    decoded = cv2.cvtColor(cv2.imdecode(np.frombuffer(stage_images.png_bytes(img), np.uint8), cv2.IMREAD_COLOR),
                            cv2.COLOR_BGR2RGB)
-    assert np.array_equal(decoded, other)
+    assert np.array_equal(decoded, img)
     rgba = rng.integers(0, 256, (5, 6, 4), dtype=np.uint8)
     back = cv2.imdecode(np.frombuffer(stage_images.png_bytes(rgba), np.uint8), cv2.IMREAD_UNCHANGED)
     assert np.array_equal(cv2.cvtColor(back, cv2.COLOR_BGRA2RGBA), rgba)

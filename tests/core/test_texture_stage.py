@@ -380,3 +380,15 @@ def test_texture_maps_at_the_asked_size_are_the_bakes_maps_made_when_read():
     assert res.observed is res.observed  # made once
     same = texture.bake_texture(verts, counts, fv, fuv, img, K, size=64, params=texture.TextureParams(bake_size=64))
     assert same.observed is same.baked.observed and np.array_equal(same.filled, same.baked.island & ~same.baked.observed)
+
+
+def test_texture_atlas_png_is_the_atlas_encoded_once():
+    import cv2
+
+    verts, counts, fv, fuv = _front_and_hidden()
+    img = np.random.default_rng(5).integers(0, 256, (H, W, 3), dtype=np.uint8)
+    res = texture.bake_texture(verts, counts, fv, fuv, img, K, size=64)
+    png = res.atlas_png
+    assert res.atlas_png is png
+    back = cv2.cvtColor(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    assert np.array_equal(back, res.atlas)

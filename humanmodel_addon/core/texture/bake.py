@@ -143,6 +143,14 @@ class TextureResult:
     def size(self) -> int:
         return int(self.atlas.shape[0])
 
+    @functools.cached_property
+    def atlas_png(self) -> bytes:
+        """The atlas as the bytes of a PNG file (``stage_images.png_bytes``), encoded on first use and kept: the
+        batch writes it as ``texture.png`` and packs it into the .blend, Blender's Apply packs it."""
+        from ..stage_images import png_bytes
+
+        return png_bytes(self.atlas)
+
     # The per-texel maps at the atlas' side, made from ``baked`` on first use (nearest texel): the pipeline
     # delivers the atlas, and only evaluation and debugging read these (tens of megabytes at 2048²).
     @functools.cached_property
