@@ -127,8 +127,9 @@ def _load_layout(path: pathlib.Path, size: int):
         return None
     texel = a["texel"].astype(np.int64)
     tv, bary = a["texel_vertices"], a["barycentric"]
-    interp = sparse.csr_matrix((bary.ravel(), tv.ravel(), np.arange(0, 3 * len(texel) + 1, 3)),
-                               shape=(len(texel), int(a["n_vertices"])))
+    small = 3 * len(texel) < np.iinfo(np.int32).max   # the index type scipy would choose for it anyway
+    indptr = np.arange(0, 3 * len(texel) + 1, 3, dtype=np.int32 if small else np.int64)
+    interp = sparse.csr_matrix((bary.ravel(), tv.ravel(), indptr), shape=(len(texel), int(a["n_vertices"])))
     labels = a["island_labels"].astype(np.int32)
     return UVLayout(size=size, texel=texel, texel_vertices=tv, barycentric=bary, triangle=a["triangle"],
                     interpolation=interp, island=labels > 0, island_labels=labels,
