@@ -400,8 +400,10 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     yield step("decoding", t0)
 
     t0 = time.perf_counter()
+    # the color camera's focal error: the floor the feet stand on is compared with the model in its frame
+    focal_error = color_focal_error(capture, contour) if params.focal_correction else None
     front = reshaping.fit_front(template, anchors, capture, decoded.vertices, segmented, params=rp,
-                                shift_line=shift_line, shape_space=prepared.shape_space)
+                                shift_line=shift_line, shape_space=prepared.shape_space, focal_error=focal_error)
     yield step("front_surface", t0)
     result = reshaping.reshape_result(segmented, end_parts, matches, targets, decoded, front,
                                       {name: timings[name] for name in RESHAPE_STAGES})
@@ -417,7 +419,6 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
 
     t0 = time.perf_counter()
     heads, tails = evaluate_bone_rules(template, result.vertices)
-    focal_error = color_focal_error(capture, contour) if params.focal_correction else None
     stretch = camera_stretch(result.placement.rotation, focal_error)
     measured = None
     if prepared.measures is not None:

@@ -68,6 +68,7 @@ from .depth_surface import (DepthSurface, DepthSurfaceParams, fit_depth_surface,
 from .contour_matching import (MatchingParams, anchor_targets_2d, match_path, match_spacing_path,
                                path_corner_ends)
 from .errors import HumanModelError
+from .floor_contact import FloorContact, FloorContactParams, floor_in_color, shin_weights, soles_on_floor
 from .mean_value.decoding import similarity_fit
 from .mesh import vertex_normals
 from .raster import quads_to_triangles
@@ -162,6 +163,14 @@ class ReshapeParams:
         readings (the top of a foot seen at a grazing angle, next to the
         floor) put them 20-40 mm too far on the tuning population (foot depth
         error -1 mm mean before the depth fit, +25 mm after).
+    feet_on_floor : bool
+        With the depth fit run (not with ``repose``): each foot moved along
+        the floor's normal onto the floor plane the depth image shows, the
+        shin following (:mod:`.floor_contact`). On the tuning population the
+        contour's soles ran up to 4 px past the true ones (floor the matte
+        took for the person): the soles 0-29 mm under the floor.
+    floor_contact : FloorContactParams
+        Its options.
     body_prior : bool
         With a shape space for the template (the shipped one's MakeHuman
         targets, :mod:`.body_prior`) and the depth fit run (not with
@@ -204,6 +213,8 @@ class ReshapeParams:
     depth_surface: bool = True
     depth_surface_fit: DepthSurfaceParams = DepthSurfaceParams()
     depth_unread_parts: tuple = ("foot_l", "foot_r")
+    feet_on_floor: bool = True
+    floor_contact: FloorContactParams = FloorContactParams()
     body_prior: bool = True
     prior: PriorParams = PriorParams()
     untangle: bool = True
@@ -278,6 +289,8 @@ class ReshapeResult:
         The depth fit (None when it did not run).
     prior_body : (V, 3) float64 or None
         The shape-space body fitted by the prior (None when the prior was not used).
+    floor_contact : FloorContact or None
+        How the feet were put on the floor (``FrontSurface.floor_contact``).
     """
 
     vertices: np.ndarray
@@ -297,6 +310,7 @@ class ReshapeResult:
     contour_vertices: Optional[np.ndarray] = None
     depth_surface: Optional[DepthSurface] = None
     prior_body: Optional[np.ndarray] = None
+    floor_contact: Optional[FloorContact] = None
 
 
 def encoding_anchor_indices(anchors: Anchors) -> np.ndarray:
@@ -696,8 +710,10 @@ class FrontSurface:
     prior_body : (V, 3) float64 or None
         The shape-space body the prior fitted (None when it was not used).
     timings : dict of str to float
-        Seconds of the depth fit (``depth_surface``), the prior (``body_prior``) and the untangling
-        (``untangle``), when they ran.
+        Seconds of the depth fit (``depth_surface``), the prior (``body_prior``), the floor contact
+        (``floor_contact``) and the untangling (``untangle``), when they ran.
+    floor_contact : FloorContact or None
+        How the feet were put on the floor (None when no floor was found or the step did not run).
     """
 
     vertices: np.ndarray
@@ -705,6 +721,7 @@ class FrontSurface:
     depth_surface: Optional[DepthSurface]
     prior_body: Optional[np.ndarray]
     timings: dict
+    floor_contact: Optional[FloorContact] = None
 
 
 def check_encoding(anchors: Anchors, encoding: mean_value.Encoding) -> None:
@@ -926,7 +943,7 @@ def decode_shape(encoding: mean_value.Encoding, targets: np.ndarray, *,
 
 def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: np.ndarray, segmented: Segmented, *,
               params: ReshapeParams = ReshapeParams(), shift_line: tuple | None = None,
-              shape_space: ShapeSpace | None = None) -> FrontSurface:
+              shape_space: ShapeSpace | None = None, focal_error: float | None = None) -> FrontSurface:
     """The front-surface stage (beyond the dissertation): the decoded body's front put on the depth image.
 
     Runs with ``depth_surface`` when the capture has depth and a body index
@@ -941,8 +958,12 @@ def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: n
         The decoded body, template rest space.
     shape_space : ShapeSpace, optional
         The template's body-shape space; ignored if made for another mesh.
+    focal_error : float, optional
+        The color camera's focal error (``measurements.color_focal_error``):
+        the floor the feet are put on is carried into the model's frame.
     """
     vertices, contour_vertices, surface, prior_body, timings = decoded, None, None, None, {}
+    contact = None
     placement, tris = segmented.placement, _triangles(template)
     if params.depth_surface and capture.depth is not None and capture.body_index is not None:
         t0 = time.perf_counter()
@@ -966,12 +987,22 @@ def fit_front(template: Template, anchors: Anchors, capture: Capture, decoded: n
             before, after = placement.apply(vertices), placement.apply(backed)
             vertices = placement.inverse(move_along_rays(before, after[:, 2] - before[:, 2]))
             timings["body_prior"] = time.perf_counter() - t0
+        if params.feet_on_floor and not params.repose:
+            t0 = time.perf_counter()
+            floor = floor_in_color(capture, params=params.floor_contact)
+            feet = {p: anchors.end_sets[p] for p in ("foot_l", "foot_r") if p in anchors.end_sets}
+            if floor is not None and feet:
+                weights = shin_weights(template.vertices, template.joint_positions(), feet)
+                moved, contact = soles_on_floor(placement.apply(vertices), weights, floor, focal_error=focal_error,
+                                                params=params.floor_contact)
+                vertices = placement.inverse(moved)
+            timings["floor_contact"] = time.perf_counter() - t0
     if params.untangle:  # faces the fits turned inside out, edges they stretched: smoothed away (any topology)
         t0 = time.perf_counter()
         vertices = untangle(template.vertices, vertices, tris, params=params.untangle_fit).vertices
         timings["untangle"] = time.perf_counter() - t0
     return FrontSurface(vertices=vertices, contour_vertices=contour_vertices, depth_surface=surface,
-                        prior_body=prior_body, timings=timings)
+                        prior_body=prior_body, timings=timings, floor_contact=contact)
 
 
 def reshape_result(segmented: Segmented, end_parts: EndParts, matches: Matches, targets: np.ndarray,
@@ -986,7 +1017,7 @@ def reshape_result(segmented: Segmented, end_parts: EndParts, matches: Matches, 
                          decode=decoded, timings={**timings, **front.timings}, reposed=segmented.transforms is not None,
                          joints_cam=segmented.joints_cam, contour_joints=end_parts.fitted,
                          contour_vertices=front.contour_vertices, depth_surface=front.depth_surface,
-                         prior_body=front.prior_body)
+                         prior_body=front.prior_body, floor_contact=front.floor_contact)
 
 
 def _triangles(template: Template) -> np.ndarray:
