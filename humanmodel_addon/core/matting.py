@@ -225,27 +225,43 @@ class SampleMatchProblem:
         -------
         cost, alpha : float32 arrays
         """
-        f = np.take(self.f_rows, fi, axis=1)
-        b = np.take(self.b_rows, bj, axis=1)
+        # the sums over RGB and (x, y) are row adds in place (the same order as a sum over axis 0)
+        f = self.f_rows.take(fi, axis=1)
+        b = self.b_rows.take(bj, axis=1)
         q = self.p_rows[:, p]
         fb = f[:3] - b[:3]
         res = q[:3] - b[:3]
-        den = (fb * fb).sum(axis=0)
+        t = fb[1] * fb[1]
+        den = fb[0] * fb[0]
+        den += t
+        np.multiply(fb[2], fb[2], out=t)
+        den += t
         np.maximum(den, np.float32(1e-12), out=den)
-        alpha = (res * fb).sum(axis=0)
+        alpha = res[0] * fb[0]
+        for k in (1, 2):
+            np.multiply(res[k], fb[k], out=t)
+            alpha += t
         alpha /= den
         np.clip(alpha, 0.0, 1.0, out=alpha)  # eq. 3.1
-        res -= alpha * fb  # C_I - (alpha C_F + (1 - alpha) C_B)
-        c = np.sqrt((res * res).sum(axis=0))
+        fb *= alpha
+        res -= fb  # C_I - (alpha C_F + (1 - alpha) C_B)
+        res *= res
+        c = res[0] + res[1]
+        c += res[2]
+        np.sqrt(c, out=c)
         c *= self.w_c  # eq. 3.2
-        dx = f[3:5] - q[3:5]
-        c += np.sqrt((dx * dx).sum(axis=0)) * q[6]  # eq. 3.3, F: w_s |X_F - X_I| / M_F
-        dx = b[3:5] - q[3:5]
-        c += np.sqrt((dx * dx).sum(axis=0)) * q[7]  # eq. 3.3, B
+        for s, w in ((f, 6), (b, 7)):  # eq. 3.3, F and B: w_s |X_S - X_I| / M_S
+            d = s[3:5] - q[3:5]
+            d *= d
+            np.add(d[0], d[1], out=t)
+            np.sqrt(t, out=t)
+            t *= q[w]
+            c += t
         if self.use_depth:
             e = np.fmin(np.abs(f[5] - q[5]), np.abs(b[5] - q[5]))  # eq. 3.4, a missing sample depth ignored
-            np.nan_to_num(e, copy=False)  # no sample depth at all: no term
-            c += e * q[8]
+            e[np.isnan(e)] = 0.0  # no sample depth at all: no term
+            e *= q[8]
+            c += e
         return c, alpha
 
     def neighbours(self) -> list[np.ndarray]:

@@ -21,7 +21,6 @@ from typing import Optional
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from . import contour as _contour
 from .camera import depth_points_to_color
@@ -159,6 +158,16 @@ class SilhouetteParams:
         largest gap 11.8 -> 2.5 px.
     max_row_shift, max_row_difference, row_slope_from_columns
         The shift of eq. 5.1 estimated along the rows as well (see :func:`.rough_mask.rough_mask`).
+    thin_part_px : float
+        Slits and tips at least this deep (pixels) that eq. 5.2's smoothing closed or shortened are taken
+        from the lightly smoothed matte (:func:`thin_parts_from_matte`; not in the dissertation); 0 keeps
+        eq. 5.2's outline everywhere. On the evaluation population #3's 9.75 px gap was a slit between arm
+        and body that even the true matte loses through eq. 5.2. Tuning population and tuning seeds 3 and 5:
+        participants with the largest gap within 3 px 5 -> 6 and 7 -> 8 (a slit 5.8 -> 2.7 px), mean Diff
+        0.2992 -> 0.2995 and 0.3084 -> 0.3085 px.
+    thin_tips_at_ends : bool
+        Tips are only added within ``end_region_m`` of the hands and feet (the figures above are the same
+        either way; elsewhere a thin bright strip of matte noise would be one).
     hand_floor_core_px : int
         Within the hands' disks the matte is also raised to 1 on the rough
         mask eroded by this many pixels (instead of ``depth_core_px``) where the
@@ -211,6 +220,8 @@ class SilhouetteParams:
     max_row_shift: float = 10.0
     max_row_difference: float = 1.0
     row_slope_from_columns: bool = True
+    thin_part_px: float = 3.0
+    thin_tips_at_ends: bool = True
 
 
 @dataclasses.dataclass(frozen=True)
@@ -619,6 +630,9 @@ def contour_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = Silhouet
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Post-process (§5.2.2.3): smooth, threshold, trace, order, normals.
 
+    Between the threshold and the trace, the thin slits and tips eq. 5.2 changed are taken from the matte
+    (:func:`thin_parts_from_matte`, anywhere: no joints here).
+
     Parameters
     ----------
     alpha : (H, W) float32
@@ -637,21 +651,100 @@ def contour_from_alpha(alpha: np.ndarray, *, params: SilhouetteParams = Silhouet
     normals : (K, 2) float64
     """
     smoothed, mask = person_from_alpha(alpha, params=params)
-    pts, normals = _contour_of_person(mask, alpha, params=params, head_xy=head_xy, head_halfwidth=head_halfwidth)
+    fine = _fine_matte(alpha, params)
+    if params.thin_part_px > 0:  # no joints here: tips anywhere
+        mask = thin_parts_from_matte(mask, fine, level=params.subpixel_level, min_depth_px=params.thin_part_px)
+    pts, normals = _contour_of_person(mask, alpha, params=params, head_xy=head_xy, head_halfwidth=head_halfwidth,
+                                      fine=fine)
     return smoothed, mask, pts, normals
 
 
+def _label_max(values: np.ndarray, labels: np.ndarray, n: int) -> np.ndarray:
+    """Largest of ``values`` over each label ``1..n-1`` of ``labels`` (index 0 unused), (n,) float64; -inf if empty.
+
+    ``scipy.ndimage.maximum`` sorts the whole label image (tens of milliseconds on a 640 x 480 one); only the
+    labelled pixels are looked at here.
+    """
+    out = np.full(n, -np.inf)
+    sel = labels > 0
+    np.maximum.at(out, labels[sel], values[sel].astype(np.float64))
+    return out
+
+
+def thin_parts_from_matte(mask: np.ndarray, fine: np.ndarray, *, level: float, min_depth_px: float,
+                          tips: Optional[np.ndarray] = None) -> np.ndarray:
+    """The thresholded eq. 5.2 mask, with the thin slits and tips its smoothing changed taken from the matte.
+
+    Eq. 5.2's radius-5 window closes a slit narrower than about its radius (between an arm and the body, the
+    legs, two fingers) and shortens a tip thinner than that (a finger, a toe): even the true matte through it
+    loses up to 9 px there. Here the matte lightly smoothed (``fine``) decides those places: a piece of the
+    mask where ``fine`` is below ``level``, open to the outside, is removed when it reaches at least
+    ``min_depth_px`` into the mask; a piece outside the mask where ``fine`` is at or above ``level``,
+    touching the mask (and inside ``tips`` when given), is added when it reaches that far out. Thinner
+    differences (every curved stretch of the outline differs by a pixel) keep eq. 5.2's outline.
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+        One person: the largest component of the smoothed matte over the threshold.
+    fine : (H, W) float32
+        The matte, lightly smoothed (the sub-pixel step's), 0..1.
+    level : float
+        Its threshold.
+    min_depth_px : float
+        How far (pixels) a slit must reach into the mask, or a tip beyond it, to be taken.
+    tips : (H, W) bool, optional
+        Where tips may be added (the hands and feet); everywhere when None.
+
+    Returns
+    -------
+    (H, W) bool
+        Still one 8-connected person.
+    """
+    out = mask.copy()
+    fg = fine >= level
+    # slits: 4-connected (a diagonal step of background does not open the outline); tips: 8-connected
+    for piece, inside, connectivity in ((mask & ~fg, mask, 4),
+                                        (fg & ~mask & (True if tips is None else tips), ~mask, 8)):
+        n, lab = cv2.connectedComponents(piece.astype(np.uint8), connectivity=connectivity)
+        if n < 2:
+            continue
+        # open to the other side: a pixel of the piece next to one across the mask's edge
+        across = cv2.dilate((~inside).astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        ids = np.unique(lab[piece & across])
+        ids = ids[ids > 0]
+        if not len(ids):
+            continue
+        reach = _label_max(cv2.distanceTransform(inside.astype(np.uint8), cv2.DIST_L2, 3), lab, n)
+        take = ids[reach[ids] >= min_depth_px]
+        if len(take):
+            hit = np.isin(lab, take)
+            out = out & ~hit if inside is mask else out | hit
+    n, lab, stats, _ = cv2.connectedComponentsWithStats(out.astype(np.uint8), connectivity=8)
+    return lab == 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA])) if n > 2 else out
+
+
+def _fine_matte(alpha: np.ndarray, params: SilhouetteParams) -> np.ndarray:
+    """The matte lightly smoothed (``subpixel_sigma``): where the sub-pixel crossing is looked for, (H, W) float32.
+
+    Not eq. 5.2's wider smoothing, which pulls the iso-line inward wherever the outline curves (every limb).
+    """
+    alpha = np.asarray(alpha, np.float32)
+    return cv2.GaussianBlur(alpha, (0, 0), params.subpixel_sigma) if params.subpixel_sigma > 0 else alpha
+
+
 def _contour_of_person(mask: np.ndarray, alpha: np.ndarray, *, params: SilhouetteParams,
-                       head_xy: Optional[np.ndarray], head_halfwidth: float) -> tuple[np.ndarray, np.ndarray]:
-    """The second half of :func:`contour_from_alpha`: trace, order from the head, normals, sub-pixel crossing."""
+                       head_xy: Optional[np.ndarray], head_halfwidth: float,
+                       fine: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
+    """The second half of :func:`contour_from_alpha`: trace, order from the head, normals, sub-pixel crossing.
+
+    ``fine``: :func:`_fine_matte` of ``alpha`` when the caller has it.
+    """
     pts = _contour.outer_contour(mask)
     pts = _contour.order_contour(pts, head_xy=head_xy, head_halfwidth=head_halfwidth)
     normals = _contour.contour_normals(pts, step=params.normal_step)
     if params.subpixel:
-        # the crossing is looked for on the matte itself, lightly smoothed: eq. 5.2's wider smoothing pulls
-        # the iso-line inward wherever the outline curves (every limb)
-        fine = cv2.GaussianBlur(np.asarray(alpha, np.float32), (0, 0), params.subpixel_sigma) \
-            if params.subpixel_sigma > 0 else np.asarray(alpha, np.float32)
+        fine = _fine_matte(alpha, params) if fine is None else fine
         pts = _contour.refine_subpixel(pts, normals, fine, level=params.subpixel_level, reach=params.subpixel_reach)
     return pts, normals
 
@@ -731,9 +824,8 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
         lost = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= params.lost_part_px]
         if lost:
             # a lost part reaches well beyond the matte's edge; a sliver along it is only the two edges disagreeing
-            beyond = cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3)
-            reach = ndimage.maximum(beyond, lab, lost)
-            lost = [k for k, far in zip(lost, np.atleast_1d(reach)) if far >= params.lost_part_beyond_px]
+            reach = _label_max(cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 3), lab, n)
+            lost = [k for k in lost if reach[k] >= params.lost_part_beyond_px]
         raised = alpha
         if params.depth_floor:
             raised = np.maximum(raised, certain.astype(np.float32))
@@ -756,7 +848,12 @@ def extract_silhouette(capture: Capture, *, params: SilhouetteParams = Silhouett
         if raised is not alpha and np.any(raised != alpha):
             alpha = raised
             smoothed, mask = person_from_alpha(alpha, params=params)
-    pts, normals = _contour_of_person(mask, alpha, params=params, head_xy=head_xy, head_halfwidth=halfwidth)
+    fine = _fine_matte(alpha, params)
+    if params.thin_part_px > 0:
+        mask = thin_parts_from_matte(mask, fine, level=params.subpixel_level, min_depth_px=params.thin_part_px,
+                                     tips=ends if params.thin_tips_at_ends else None)
+    pts, normals = _contour_of_person(mask, alpha, params=params, head_xy=head_xy, head_halfwidth=halfwidth,
+                                      fine=fine)
     warnings += short_part_warnings(mask, joints_xy)
     t4 = time.perf_counter()
     timings.update(rough_mask=t1 - t0, trimap=t2 - t1, matting=t3 - t2, postprocess=t4 - t3)

@@ -155,3 +155,44 @@ def test_silhouette_normals_point_outward():
 def test_silhouette_threshold_is_127():
     a = np.array([[126.0, 127.0, 128.0]], np.float32) / 255.0
     np.testing.assert_array_equal(ct.threshold_alpha(a), [[False, False, True]])
+
+
+def _distance_to(contour, xy):
+    return float(np.min(np.linalg.norm(contour - np.asarray(xy, float), axis=1)))
+
+
+def test_silhouette_thin_slit_and_thin_tip_survive_the_eq52_smoothing():
+    from humanmodel_addon.core.silhouette import SilhouetteParams, contour_from_alpha
+
+    alpha = np.zeros((90, 80), np.float32)
+    alpha[15:75, 15:60] = 1.0
+    alpha[15:40, 35:37] = 0.0  # a 2 px slit 25 px deep (the gap between an arm and the body)
+    alpha[75:86, 25:27] = 1.0  # a 2 px tip 11 px long (a finger)
+    plain = SilhouetteParams(thin_part_px=0)
+    _, mask0, c0, _ = contour_from_alpha(alpha, params=plain)
+    # eq. 5.2 alone closes the slit and shortens the tip
+    assert _distance_to(c0, (35.5, 38)) > 5 and _distance_to(c0, (25.5, 85)) > 3
+    _, mask, c, _ = contour_from_alpha(alpha)
+    assert _distance_to(c, (35.5, 38)) < 1.5 and _distance_to(c, (25.5, 85)) < 1.5
+    assert not mask[20:38, 35:37].any() and mask[76:85, 25:27].all()
+    # one person still, and the rest of the outline is eq. 5.2's
+    assert cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)[0] == 2
+    away = np.ones(mask.shape, bool)
+    away[10:45, 30:42] = False
+    away[70:90, 20:32] = False
+    np.testing.assert_array_equal(mask[away], mask0[away])
+
+
+def test_silhouette_shallow_notches_keep_the_eq52_outline():
+    from humanmodel_addon.core.silhouette import thin_parts_from_matte
+
+    mask = np.zeros((40, 40), bool)
+    mask[10:30, 10:30] = True
+    fine = mask.astype(np.float32)
+    fine[10:12, 20] = 0.0  # a notch 2 px deep
+    fine[30:32, 15] = 1.0  # a bump 2 px out
+    np.testing.assert_array_equal(thin_parts_from_matte(mask, fine, level=0.5, min_depth_px=3), mask)
+    tips = np.zeros_like(mask)
+    fine[30:36, 15] = 1.0  # a tip 6 px out: taken, but only where tips may grow
+    assert thin_parts_from_matte(mask, fine, level=0.5, min_depth_px=3)[30:36, 15].all()
+    np.testing.assert_array_equal(thin_parts_from_matte(mask, fine, level=0.5, min_depth_px=3, tips=tips), mask)
