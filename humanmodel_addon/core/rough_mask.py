@@ -534,11 +534,12 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
     j_diff = max(j_max - j_min, 1.0)
     edges = edge_strength(capture.color) if estimate_shift else None
 
-    def column_line(person):
+    def column_line(person, refuse_far=True):
         if not estimate_shift:
             return r * (0.5 * j_diff - j_min) / j_diff, r / j_diff  # eq. 5.1
         s_l, x_l, s_r, x_r = estimate_side_shifts(person, capture.color, max_shift=max_shift, step=shift_step,
-                                                  max_difference=max_side_difference, edges=edges)
+                                                  max_difference=max_side_difference, edges=edges,
+                                                  refuse_far=refuse_far)
         b = (s_r - s_l) / (x_r - x_l) if x_r - x_l >= 1.0 else 0.0
         if abs(b) >= 0.5:  # not a shift line of eq. 5.1's kind (a sliver of a person): one constant shift
             return 0.5 * (s_l + s_r), 0.0
@@ -561,7 +562,7 @@ def rough_mask(capture: Capture, *, r: float = 4.0, estimate_shift: bool = True,
             av, bv = 0.5 * (t_shift + b_shift), 0.0
         row_line = (float(av), float(bv))
         person_r = np.ascontiguousarray(shift_columns(person0.T, av, bv, False).T)
-        a, b = column_line(person_r)
+        a, b = column_line(person_r, refuse_far=False)  # the first estimate checked the calibration
     if row_line != (0.0, 0.0):
         depth_r = np.ascontiguousarray(shift_columns(depth.T, *row_line, np.nan).T)
     person0 = person_r
