@@ -72,20 +72,26 @@ class ContourJointsParams:
         Weight of the sensor's hips and shoulders against the placed
         template's (which the similarity fitted to twelve joints at once, so
         one joint's noise moves it less).
-    cut_hand_ratio : float
-        A hand whose outline reaches less far beyond the wrist's cut than
-        this share of the placed template hand's reach beyond its wrist is
-        taken as cut short by the silhouette: it is moved only across its
-        direction, not toward its (missing) tip. On 7 participants of the
-        evaluation generator (tuning seed 61), the 4 hands cut by 57-115 mm had
-        ratios 0.22-0.84; the others 0.94-1.41.
+    cut_hand_m : float
+        A hand is cut short by the silhouette (fingers lost against a
+        skin-coloured background) when the sensor's body mask goes on beyond
+        the hand outline's tip, within the tip's width, by more than this
+        (metres at the hand's distance): its outline's tip is then not the
+        hand's, so the hand is moved only across its direction, not toward its
+        (missing) tip. The depth sees the hand the colour lost: on the
+        evaluation generator's tuning seeds 61 and 62 (30 hands), the mask
+        went on 0-24 mm past the outlines ending within 25 mm of the true
+        fingertip, and 33-59 mm past the three cut 31-59 mm short. (The
+        outline's reach against the placed template hand's cannot tell a cut
+        hand from a short one.) Without a body mask the
+        outline is taken as whole.
     """
 
     band_m: float = 0.04
     max_shift_m: float = 0.15
     middle_sensor_weight: float = 1.0
     proximal_sensor_weight: float = 1.0
-    cut_hand_ratio: float = 0.85
+    cut_hand_m: float = 0.03
 
 
 @dataclasses.dataclass(frozen=True)
@@ -150,20 +156,63 @@ def _tip_direction(part: str, outline: np.ndarray, segmentation) -> np.ndarray:
     return d / n
 
 
-def _hand_cut(outline: np.ndarray, part_xy: np.ndarray, direction: np.ndarray, segmentation, part: str,
-              wrist_xy: np.ndarray, ratio: float) -> bool:
-    """Whether a hand's outline is cut short: its reach beyond the wrist's cut is under ``ratio`` of the
-    placed hand's reach beyond its wrist joint (both along ``direction``, pixels)."""
-    k = PART_GAPS[part]
-    paths = segmentation.paths
-    cut = 0.5 * (segmentation.points[paths[k][-1]] + segmentation.points[paths[(k + 1) % len(paths)][0]])
-    reach_outline = float((outline @ direction).max() - cut @ direction)
-    reach_template = float((part_xy @ direction).max() - wrist_xy @ direction)
-    return reach_template > 0 and reach_outline < ratio * reach_template
+def mask_reach_beyond(mask: np.ndarray, tip: float, centre: float, half_width: float, direction: np.ndarray, *,
+                      limit: float, gap: float = 3.0) -> float:
+    """How far a mask goes on past an outline's tip, along ``direction`` and within the tip's width (pixels).
+
+    The mask's pixels whose coordinate across ``direction`` lies within
+    ``half_width`` of ``centre`` are binned by their distance past ``tip``
+    (1-pixel bins); the reach is where that run of bins, started at the tip,
+    first breaks for more than ``gap`` pixels (0 when the mask stops at the tip).
+
+    Parameters
+    ----------
+    mask : (H, W) bool
+        A person mask in the outline's image (rows y, columns x).
+    tip, centre : float
+        The outline's extent along ``direction`` and its tip's centre across it
+        (pixel coordinates projected on ``direction`` and on its left normal
+        ``(-d_y, d_x)``, as :func:`_tip_frame` gives them).
+    half_width : float
+        Half the tip's width across ``direction``, pixels.
+    direction : (2,) float64
+        Unit image direction ``(x, y)`` the part points to.
+    limit : float
+        The farthest reach looked for, pixels.
+    gap : float
+        Longest break in the run, pixels.
+
+    Returns
+    -------
+    float
+        Pixels, in ``[0, limit]``.
+    """
+    d = np.asarray(direction, np.float64)
+    e = np.array([-d[1], d[0]])
+    H, W = mask.shape
+    limit = min(float(limit), float(H + W))  # no reach is longer than the image
+    # the window holding every point within reach: corners of the band's rectangle
+    corners = np.array([(tip + t) * d + (centre + s) * e for t in (-1.0, limit + 1.0)
+                        for s in (-half_width, half_width)])
+    x0, y0 = np.maximum(np.floor(corners.min(axis=0)).astype(int), 0)
+    x1, y1 = np.minimum(np.ceil(corners.max(axis=0)).astype(int) + 1, (W, H))
+    if x1 <= x0 or y1 <= y0:
+        return 0.0
+    ys, xs = np.nonzero(mask[y0:y1, x0:x1])
+    pts = np.column_stack([xs + x0, ys + y0]).astype(np.float64)
+    past = pts @ d - tip
+    keep = (np.abs(pts @ e - centre) <= half_width) & (past >= 0.0) & (past <= limit)
+    bins = np.zeros(int(np.ceil(limit)) + 1, bool)
+    bins[np.floor(past[keep]).astype(int)] = True
+    filled = np.flatnonzero(bins)
+    if len(filled) == 0 or filled[0] > gap:
+        return 0.0
+    breaks = np.flatnonzero(np.diff(filled) > gap + 1)
+    return float(filled[breaks[0]] if len(breaks) else filled[-1])
 
 
 def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_cam: np.ndarray,
-                       joints_cam: np.ndarray, segmentation, intrinsics, *,
+                       joints_cam: np.ndarray, segmentation, intrinsics, *, person_mask: np.ndarray | None = None,
                        params: ContourJointsParams = ContourJointsParams()) -> ContourJoints:
     """Refit the skeleton to the segmented contour.
 
@@ -183,6 +232,10 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         The eight paths of the participant's contour.
     intrinsics : Intrinsics
         The color camera (the contour is in its pixels, lens distortion included).
+    person_mask : (H, W) bool, optional
+        The sensor's body mask in the color image (``RoughMask.mask``): where
+        it goes on past a hand outline's tip, the silhouette cut the hand short
+        (``ContourJointsParams.cut_hand_m``). None: every outline is taken as whole.
     params : ContourJointsParams
 
     Returns
@@ -217,12 +270,15 @@ def fit_contour_joints(placed_cam: np.ndarray, end_sets: dict, template_joints_c
         t_tip, t_mid = _tip_frame(part_xy, d, band)
         e = np.array([-d[1], d[0]])
         along = c_tip - t_tip
-        if part.startswith("hand") and _hand_cut(outline, part_xy, d, segmentation, part,
-                                                  project_points(tj[ir][None], K, intrinsics.distortion)[0],
-                                                  params.cut_hand_ratio):
-            warnings.append(f"the {PART_LABELS[part]}'s outline is cut short, so the model's {PART_LABELS[part]} "
-                            "keeps the template's length from the wrist")
-            along = 0.0
+        if part.startswith("hand") and person_mask is not None:
+            near = outline[outline @ d >= c_tip - band] @ e
+            lost = mask_reach_beyond(person_mask, c_tip, c_mid, 0.5 * float(np.ptp(near)) + 2.0, d,
+                                     limit=2.0 * params.cut_hand_m * px_per_m)
+            if lost > params.cut_hand_m * px_per_m:
+                warnings.append(f"the {PART_LABELS[part]}'s outline is cut short (the sensor's body mask goes on "
+                                f"{100 * lost / px_per_m:.0f} cm past it), so the model's {PART_LABELS[part]} "
+                                "keeps the template's length from the wrist")
+                along = 0.0
         shift_px = along * d + (c_mid - t_mid) * e
         if np.linalg.norm(shift_px) > params.max_shift_m * px_per_m:
             warnings.append(f"the {PART_LABELS[part]}'s outline is {np.linalg.norm(shift_px) / px_per_m:.2f} m "

@@ -357,16 +357,19 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     t0 = time.perf_counter()
     silhouette = None
     shift_line = None
+    person_mask = None  # the sensor's body mask in the color image: tells a cut hand from a short one
     if contour is None:
         capture.require("body_index", "calibration", stage="silhouette")
         silhouette = extract_silhouette(capture, params=params.silhouette, seed=params.seed)
         warnings.extend(silhouette.warnings)
         contour = silhouette.contour
         shift_line = silhouette.shift_line
+        person_mask = silhouette.rough_mask
     elif capture.body_index is not None and capture.calibration is not None:
         # a given contour: still measure the depth→color shift so the skeleton meets the image
         try:
-            shift_line = rough_silhouette(capture, params=params.silhouette).shift_line
+            rough = rough_silhouette(capture, params=params.silhouette)
+            shift_line, person_mask = rough.shift_line, rough.mask
         except HumanModelError as err:
             warnings.append(f"the depth-to-color shift could not be measured ({err}); the skeleton is used as is")
     yield step("silhouette", t0)
@@ -381,7 +384,7 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
     yield step("segmentation", t0)
 
     t0 = time.perf_counter()
-    end_parts = reshaping.refit_end_parts(anchors, capture, segmented, params=rp)
+    end_parts = reshaping.refit_end_parts(anchors, capture, segmented, person_mask=person_mask, params=rp)
     if end_parts.fitted is not None:
         warnings.extend(end_parts.fitted.warnings)
     yield step("end_parts", t0)

@@ -795,12 +795,14 @@ def segment(template: Template, anchors: Anchors, capture: Capture, contour: np.
 
 
 def refit_end_parts(anchors: Anchors, capture: Capture, segmented: Segmented, *,
-                    params: ReshapeParams = ReshapeParams()) -> EndParts:
+                    person_mask: Optional[np.ndarray] = None, params: ReshapeParams = ReshapeParams()) -> EndParts:
     """The end-part refits (beyond §5.2.1): joint depths re-measured, head, hands and feet placed by their outline.
 
     ``depth_joints``: the shoulders', knees' and ankles' depth read on the
     depth image (each joint moves along its ray); ``contour_joints``: the
-    skeleton's ends refitted to their stretches of the segmented contour.
+    skeleton's ends refitted to their stretches of the segmented contour;
+    ``person_mask`` ((H, W) bool, the sensor's body mask in the color image,
+    optional) tells a hand the silhouette cut short from a short hand.
     """
     fitted = None
     measured = segmented.joints_cam.copy()
@@ -812,7 +814,8 @@ def refit_end_parts(anchors: Anchors, capture: Capture, segmented: Segmented, *,
             measured[i] = measured[i] * (measured[i, 2] + dz) / measured[i, 2]  # along its ray
     if segmented.segmentation is not None and params.contour_joints:
         fitted = fit_contour_joints(segmented.parts_cam, anchors.end_sets, segmented.placed_joints, measured,
-                                    segmented.segmentation, capture.calibration.color, params=params.contour_fit)
+                                    segmented.segmentation, capture.calibration.color, person_mask=person_mask,
+                                    params=params.contour_fit)
     return EndParts(measured=measured, fitted=fitted)
 
 

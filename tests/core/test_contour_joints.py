@@ -1,6 +1,7 @@
 """Joints fitted to the silhouette: the outline corrects the skeleton's hands, feet and head."""
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
 
@@ -132,12 +133,17 @@ def test_reshaping_places_end_parts_by_the_outline(prepared, template_capture):
     assert with_fit.reshape.contour_joints is not None and without.reshape.contour_joints is None
 
 
-def test_a_hand_cut_short_by_the_silhouette_stays_at_its_wrist_along_its_length(prepared, scene):
-    """The silhouette loses fingertips (skin-coloured backgrounds): the outline's tip is then not the hand's."""
+def _filled(points: np.ndarray, shape) -> np.ndarray:
+    """(H, W) bool: the closed outline ``points`` ((K, 2) pixels) filled, as a body mask."""
+    mask = np.zeros(shape, np.uint8)
+    cv2.fillPoly(mask, [np.rint(points).astype(np.int32)], 1)
+    return mask.astype(bool)
+
+
+def _shortened_left_hand(seg, k):
+    """The segmentation with the left hand's outline ending half-way to its tip; (segmentation, metres lost)."""
     from humanmodel_addon.core.contour_joints import PART_GAPS, _tip_direction
 
-    placed, joints, seg, k = scene
-    outline_idx = {}
     m = len(seg.points)
     a, b = int(seg.paths[PART_GAPS["hand_l"]][-1]), int(seg.paths[PART_GAPS["hand_l"] + 1][0])
     outline_idx = np.arange(a + 1, b) if b > a else np.concatenate([np.arange(a + 1, m), np.arange(0, b)])
@@ -148,14 +154,60 @@ def test_a_hand_cut_short_by_the_silhouette_stays_at_its_wrist_along_its_length(
     points = seg.points.copy()
     beyond = outline_idx[along > limit]
     points[beyond] -= np.outer(points[beyond] @ d - limit, d)
-    cut_seg = dataclasses.replace(seg, points=points)
-    lost_m = (along.max() - limit) * joints[JOINT_NAMES.index("WristLeft"), 2] / k.fx
-    fit = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k)
-    naive = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k,
-                               params=ContourJointsParams(cut_hand_ratio=0.0))
+    return dataclasses.replace(seg, points=points), float(along.max() - limit) / k.fx
+
+
+def test_a_hand_cut_short_by_the_silhouette_stays_at_its_wrist_along_its_length(prepared, scene):
+    """The silhouette loses fingertips (skin-coloured backgrounds): the outline's tip is then not the hand's, and
+    the sensor's body mask, which goes on past it, says so."""
+    placed, joints, seg, k = scene
+    cut_seg, lost = _shortened_left_hand(seg, k)
+    lost_m = lost * joints[JOINT_NAMES.index("WristLeft"), 2]
+    body = _filled(seg.points, (k.height, k.width))  # the sensor saw the whole hand
+    fit = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k, person_mask=body)
+    naive = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, cut_seg, k)
     assert any("left hand" in w and "cut short" in w for w in fit.warnings), fit.warnings
     px = 2.5 / k.fx
     assert np.linalg.norm(fit.part_shifts["hand_l"]) < 1.5 * px, np.linalg.norm(fit.part_shifts["hand_l"]) / px
-    # without the rule the hand is pulled back into the cut by what the silhouette lost
-    assert np.linalg.norm(naive.part_shifts["hand_l"]) > 0.8 * lost_m
-    assert "hand_r" in fit.part_shifts and not any("hand r" in w for w in fit.warnings)
+    # without the body mask the outline is taken as whole: the hand is pulled back by what the silhouette lost
+    assert np.linalg.norm(naive.part_shifts["hand_l"]) > 0.8 * lost_m and not naive.warnings
+    assert "hand_r" in fit.part_shifts and not any("right hand" in w for w in fit.warnings)
+
+
+def test_a_short_hand_is_not_taken_for_a_cut_one(prepared, scene):
+    """A hand shorter than the template's, whole in the silhouette and in the body mask: its outline places it."""
+    placed, joints, seg, k = scene
+    short_seg, lost = _shortened_left_hand(seg, k)
+    lost_m = lost * joints[JOINT_NAMES.index("WristLeft"), 2]
+    body = _filled(short_seg.points, (k.height, k.width))  # the sensor's mask ends where the outline does
+    fit = fit_contour_joints(placed, prepared.anchors.end_sets, joints, joints, short_seg, k, person_mask=body)
+    assert not fit.warnings, fit.warnings
+    assert np.linalg.norm(fit.part_shifts["hand_l"]) > 0.8 * lost_m
+
+
+def test_mask_reach_beyond_follows_the_mask_past_the_tip_and_stops_at_a_gap():
+    from humanmodel_addon.core.contour_joints import mask_reach_beyond
+
+    mask = np.zeros((60, 80), bool)
+    mask[20:31, 10:41] = True      # a bar along +x from x = 10 to 40, y = 20 to 30
+    mask[20:31, 46:60] = True      # another part of the body, 5 px further on
+    d = np.array([1.0, 0.0])
+    centre = 25.0                   # across d is (-d_y, d_x) = (0, 1): the bar's middle row
+    assert mask_reach_beyond(mask, 30.0, centre, 4.0, d, limit=50.0) == pytest.approx(10.0)
+    assert mask_reach_beyond(mask, 30.0, centre, 4.0, d, limit=50.0, gap=6.0) == pytest.approx(29.0)
+    assert mask_reach_beyond(mask, 30.0, centre, 4.0, d, limit=5.0) == pytest.approx(5.0)
+    assert mask_reach_beyond(mask, 40.0, centre, 4.0, d, limit=50.0) == 0.0   # the mask stops at the tip
+    assert mask_reach_beyond(mask, 30.0, 45.0, 4.0, d, limit=50.0) == 0.0    # nothing within the tip's width
+    # the same bar turned: the direction, not the axes, is what counts
+    assert mask_reach_beyond(mask.T.copy(), 30.0, -centre, 4.0, np.array([0.0, 1.0]), limit=50.0) == \
+        pytest.approx(10.0)
+
+
+def test_the_sample_captures_whole_hands_are_not_taken_for_cut_ones(prepared):
+    """The sample's hands are shorter than the template's but whole (its truth says so): no "cut short" warning."""
+    from humanmodel_addon.core.capture_formats import SAMPLE_CAPTURE
+    from humanmodel_addon.core.capture import load_capture
+
+    result = pipeline.run(load_capture(SAMPLE_CAPTURE), prepared, texture=False)
+    assert not any("cut short" in w for w in result.warnings), result.warnings
+    assert set(result.reshape.contour_joints.part_shifts) >= {"hand_l", "hand_r"}
