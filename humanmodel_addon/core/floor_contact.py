@@ -97,17 +97,20 @@ def floor_in_color(capture, *, params: FloorContactParams = FloorContactParams()
     cal = capture.calibration
     if capture.depth is None or capture.body_index is None or cal is None:
         return None
-    z = capture.depth.astype(np.float64) / 1000.0
-    h, w = z.shape
-    xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    mask_params = PersonMaskParams()
+    # only the rows floor_plane reads (the image's lower part): a third of the back-projection
+    h_all, w = capture.depth.shape
+    top = int(h_all * (1 - mask_params.floor_rows_fraction))
+    z = capture.depth[top:].astype(np.float64) / 1000.0
+    h = z.shape[0]
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(top, h_all, dtype=np.float64))
     pts = back_project(np.column_stack([xs.ravel(), ys.ravel()]), z.ravel(), cal.depth.matrix(),
                        cal.depth.distortion).reshape(h, w, 3)
     k = 2 * params.person_margin_px + 1
-    person = cv2.dilate(np.asarray(capture.body_index, np.uint8), np.ones((k, k), np.uint8)).astype(bool)
-    mask_params = PersonMaskParams()
+    person = cv2.dilate(np.asarray(capture.body_index, np.uint8), np.ones((k, k), np.uint8))[top:].astype(bool)
     lo, hi = mask_params.depth_range_m
     valid = (z >= lo) & (z <= hi) & ~person
-    plane = floor_plane(pts, valid, mask_params)
+    plane = floor_plane(pts, valid, dataclasses.replace(mask_params, floor_rows_fraction=1.0))
     if plane is None:
         return None
     n, d = np.asarray(plane[0], np.float64), float(plane[1])
@@ -189,7 +192,7 @@ def soles_on_floor(model_cam: np.ndarray, weights: dict, floor: tuple, *, focal_
     out = np.array(model_cam, np.float64)
     moves = {}
     for part, w in weights.items():
-        on_foot = w >= 1.0
+        on_foot = w >= 1.0 - 1e-9   # the foot (and shin vertices level with the ankle)
         lift = -float((out[on_foot] @ n + d).min()) if on_foot.any() else 0.0
         if not np.isfinite(lift) or abs(lift) > params.max_move_m:
             lift = 0.0
