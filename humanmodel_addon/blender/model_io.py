@@ -564,6 +564,20 @@ def _rename_for_replacing(journal: Journal, block) -> None:
     journal.undo_with(undo)
 
 
+def _remove_slot(body: bpy.types.Object, index: int) -> None:
+    """Remove material slot ``index`` of ``body``, from its mesh and from every object sharing that mesh.
+
+    ``mesh.materials.pop`` alone takes the material off the mesh but leaves each object's slot count as it was:
+    the object keeps an empty slot. Blender's own Remove Material Slot removes both; the active slot index is
+    kept where it can be.
+    """
+    active = body.active_material_index
+    body.active_material_index = index
+    with bpy.context.temp_override(object=body, active_object=body):
+        bpy.ops.object.material_slot_remove()
+    body.active_material_index = min(active, max(0, len(body.material_slots) - 1))
+
+
 def _write_material(journal: Journal, plan: ApplyPlan, previous: dict) -> tuple:
     """The material showing the plan's image: the previous apply's slot reused, else a new slot.
 
@@ -600,7 +614,7 @@ def _write_material(journal: Journal, plan: ApplyPlan, previous: dict) -> tuple:
         return mat, slot, False
     had_materials = len(mesh.materials) > 0
     mesh.materials.append(mat)
-    journal.undo_with(lambda: mesh.materials.pop(index=len(mesh.materials) - 1))
+    journal.undo_with(lambda: _remove_slot(plan.body, len(mesh.materials) - 1))
     return mat, len(mesh.materials) - 1, had_materials
 
 
@@ -868,7 +882,7 @@ def _reset(journal: Journal, body, rig) -> list:
             faces = np.empty(len(mesh.polygons), np.int32)
             mesh.polygons.foreach_get("material_index", faces)
             journal.undo_with(lambda: mesh.polygons.foreach_set("material_index", faces))
-            mesh.materials.pop(index=slot)
+            _remove_slot(body, slot)
 
             def undo_mat():
                 mesh.materials.append(mat)

@@ -60,6 +60,7 @@ def scene_state(body, rig) -> dict:
         "mesh_props": {k: str(mesh[k])[:2000] for k in mesh.keys()},
         "rig_props": {k: str(rig.data[k])[:2000] for k in rig.data.keys()},
         "materials": [m.name if m else None for m in mesh.materials],
+        "slots": [(slot.link, slot.material.name if slot.material else None) for slot in body.material_slots],
         "uv": (mesh.uv_layers.active_index, [layer.active_render for layer in mesh.uv_layers]),
         "rolls": [round(b.matrix_local.to_3x3().to_quaternion().w, 6) for b in rig.data.bones],
         "visibility": (rig.hide_get(), rig.hide_viewport, body.hide_get()),

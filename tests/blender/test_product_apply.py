@@ -32,7 +32,8 @@ def _snapshot(body, rig):
     uvs = {layer.name: mesh_io.read_uv(layer, len(mesh.loops)).copy() for layer in mesh.uv_layers}
     mods = [(m.name, m.type, getattr(m, "object", None) and m.object.name) for m in body.modifiers]
     props = {o.name: {k: str(o[k]) for k in o.keys()} for o in (body, rig)}
-    return groups, weights, uvs, mods, props, [m.name for m in mesh.materials]
+    slots = [(slot.link, slot.material and slot.material.name) for slot in body.material_slots]
+    return groups, weights, uvs, mods, props, [m.name for m in mesh.materials], slots
 
 
 def _build(scene):
@@ -74,7 +75,7 @@ def test_apply_keeps_everything_but_the_shape(template_objects):
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}
     body, rig = _objects(scene)
     after = _snapshot(body, rig)
-    groups, weights, uvs, mods, props, materials = before
+    groups, weights, uvs, mods, props, materials, _ = before
     assert after[0] == groups and after[1] == weights  # names and weights, exactly
     for name, uv in uvs.items():
         assert np.array_equal(after[2][name], uv), name
@@ -308,6 +309,7 @@ def test_apply_then_reset_leaves_bpy_data_as_it_was(template_objects):
     before = _data_names()
     body, rig = _objects(scene)
     digest = template_io.content_digest(body, rig)
+    slots = [slot.material for slot in body.material_slots]
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}
     assert bpy.ops.humanmodel.apply() == {"FINISHED"}  # again: the first image and material are replaced
     assert sum(1 for i in bpy.data.images if i.name.startswith(model_io.TEXTURE_IMAGE)) == 1
@@ -320,6 +322,7 @@ def test_apply_then_reset_leaves_bpy_data_as_it_was(template_objects):
     body, rig = _objects(scene)
     assert _data_names() == before  # no image, material, shape-key block or UV map left behind
     assert template_io.content_digest(body, rig) == digest
+    assert [slot.material for slot in body.material_slots] == slots  # no empty slot left on the object
 
 
 def test_hidden_rig_applies_and_stays_hidden(template_objects):
@@ -359,3 +362,26 @@ def test_topology_change_after_apply_is_explained_and_reset_restores(template_ob
     assert np.abs(mesh_io.read_vertices(body.data) - original[kept]).max() < 1e-6
     assert body.data.shape_keys is None and not model_io.is_applied(body)
     assert {b.name: (tuple(b.head_local), tuple(b.tail_local)) for b in rig.data.bones} == bones
+
+
+def test_failed_apply_leaves_no_empty_material_slot(template_objects, monkeypatch):
+    """A body without materials: the apply's material slot is added, then a later write fails and the apply is
+    taken back; the object has no slot left (``mesh.materials.pop`` alone would leave it an empty one)."""
+    body, rig = template_objects
+    scene = bpy.context.scene
+    assert len(body.material_slots) == 0
+    st = _build(scene)
+    n = len(st.result.vertices)
+    fake = types.SimpleNamespace(camera_uv=np.zeros((n, 2)), visible=np.ones(n, bool),
+                                 atlas=np.zeros((16, 16, 3), np.uint8))
+    st.result = dataclasses.replace(st.result, texture=fake)
+    real = model_io._set_prop
+
+    def failing(journal, block, key, value):
+        if key == model_io.PROP_META:
+            raise RuntimeError("injected fault")
+        return real(journal, block, key, value)
+    monkeypatch.setattr(model_io, "_set_prop", failing)
+    _refused(bpy.ops.humanmodel.apply, "nothing was changed")
+    body, rig = _objects(scene)
+    assert len(body.material_slots) == 0 and len(body.data.materials) == 0
