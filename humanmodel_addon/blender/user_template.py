@@ -77,12 +77,17 @@ def why_not_template(context, body=None) -> str:
     """Why the picked mesh cannot serve as a template (cheap checks only); empty when it can."""
     if context.mode != "OBJECT":
         return "Switch to Object Mode first (the mesh and rig cannot be changed in Edit or Pose Mode)"
+    chosen = body is not None or context.scene.humanmodel.template_body is not None
     body = pick_body(context) if body is None else body
     if body is None:
         return "No template: add the shipped template, or select your rigged mesh"
     if body.type != "MESH":
         return f"{body.name!r} is not a mesh; pick the rigged body mesh"
     if armature_of(body) is None:
+        if not chosen and not template_io.find_tagged(context.scene.objects, template_io.ROLE_BODY):
+            # only the active object was found, e.g. the default scene's cube: the user has picked no template
+            return (f"No template: add the shipped template, or select your rigged mesh (the active object "
+                    f"{body.name!r} has no rig)")
         return f"{body.name!r} has no Armature modifier with an armature: the template needs a rig"
     if not body.vertex_groups:
         return f"{body.name!r} has no vertex groups: weight it to its bones (Ctrl+P > With Automatic Weights)"

@@ -385,3 +385,13 @@ def test_failed_apply_leaves_no_empty_material_slot(template_objects, monkeypatc
     _refused(bpy.ops.humanmodel.apply, "nothing was changed")
     body, rig = _objects(scene)
     assert len(body.material_slots) == 0 and len(body.data.materials) == 0
+
+
+def test_build_without_a_template_says_so_not_that_the_cube_has_no_rig(scene):
+    """A new user's first try: Blender's default cube is active and no template was added."""
+    bpy.ops.mesh.primitive_cube_add()
+    assert bpy.ops.humanmodel.load_sample() == {"FINISHED"}
+    _refused(bpy.ops.humanmodel.build, r"No template: add the shipped template, or select your rigged mesh "
+                                       r"\(the active object 'Cube' has no rig\)")
+    bpy.context.scene.humanmodel.template_body = bpy.context.active_object  # picked on purpose: about the mesh
+    _refused(bpy.ops.humanmodel.build, r"'Cube' has no Armature modifier")
