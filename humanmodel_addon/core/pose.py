@@ -452,5 +452,15 @@ def match_pose(joints: Optional[Joints], ranges, *, params: PoseParams = PosePar
     elif not math.isfinite(angles[worst]):
         message = f"{_bone_words(worst)} points at the camera: hold it sideways as the template shows"
     else:
-        message = _hint(next(r for r in ranges if r.name == worst), errors[worst])
+        by_name = {r.name: r for r in ranges}
+        # Every other limb out of its range too, worst first, so a refused capture says all that is wrong in one
+        # message (a forearm carried off by its own upper arm is not named apart).
+        listed = {worst}
+        others = []
+        for n in sorted(names, key=lambda n: -excess[n]):
+            if n in listed or excess[n] <= 0 or not math.isfinite(angles[n]) or _STRAIGHT_ELBOW.get(n) in listed:
+                continue
+            listed.add(n)
+            others.append(_hint(by_name[n], errors[n]))
+        message = "; ".join([_hint(by_name[worst], errors[worst])] + [f"also {h}" for h in others])
     return PoseMatch(False, angles, errors, worst, missing, message)

@@ -166,3 +166,13 @@ def test_a_straight_elbow_matches_but_a_forearm_pointing_up_does_not(template, r
     assert match_pose(_in_camera(straight), ranges).matched
     raised = match_pose(_in_camera(swing_limbs(j, {"lowerarm_l": 60.0})), ranges)
     assert not raised.matched and raised.worst == "lowerarm_l" and "lower your left forearm" in raised.message
+
+
+def test_every_limb_out_of_its_range_is_named(template, ranges):
+    """Both arms hang down: the message names both, the worst first, so one retake can fix the pose."""
+    j = template.joint_positions()
+    down = match_pose(_in_camera(swing_limbs(j, {"upperarm_l": -40.0, "upperarm_r": -30.0})), ranges)
+    assert not down.matched and down.worst == "upperarm_l"
+    assert down.message.startswith("raise your left arm by about 40°")
+    assert "; also raise your right arm by about 30°" in down.message
+    assert "forearm" not in down.message   # each forearm went down with its own arm
