@@ -27,6 +27,7 @@ $(VPY):
 	$(VPY) -m pip install --quiet --upgrade pip
 
 $(DEV_STAMP): scripts/requirements-dev.txt | $(VPY)
+	@echo "Installing Blender 4.5 LTS as a Python module (bpy, a large download) and the pinned packages into $(VENV): a few minutes the first time"
 	$(VPY) -m pip install --quiet -r scripts/requirements-dev.txt
 	touch $@
 
@@ -35,10 +36,12 @@ $(VPY313):
 	$(VPY313) -m pip install --quiet --upgrade pip
 
 $(DEV313_STAMP): scripts/requirements-dev-py313.txt | $(VPY313)
+	@echo "Installing Blender 5.2 LTS as a Python module (bpy, a large download) and the pinned packages into $(VENV313): a few minutes the first time"
 	$(VPY313) -m pip install --quiet -r scripts/requirements-dev-py313.txt
 	touch $@
 
 $(BENCH_STAMP): scripts/requirements-bench.txt $(DEV_STAMP)
+	@echo "Installing the benchmark's packages into $(VENV)"
 	$(VPY) -m pip install --quiet -r scripts/requirements-bench.txt
 	touch $@
 
