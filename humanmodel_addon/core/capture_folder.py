@@ -267,6 +267,8 @@ def _joints_from_json(d: Optional[dict]) -> Optional[Joints]:
 
 #: The eight bytes every PNG file starts with.
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: A complete PNG ends with its IEND chunk (length, "IEND", CRC: 12 bytes); writers may add a little after it.
+PNG_TAIL_BYTES = 256
 #: (bit depth, PNG color type, channels, dtype) of each image file.
 _PNG_KINDS = {
     COLOR_FILE: (8, 2, 3, np.uint8, "8-bit RGB"),
@@ -296,6 +298,9 @@ def _read_png(path: pathlib.Path, expected_size: tuple[int, int]) -> np.ndarray:
     if (width, height) != expected_size:
         raise HumanModelError(f"{path}: is {width}x{height} pixels; {JSON_FILE} says "
                               f"{expected_size[0]}x{expected_size[1]}")
+    if b"IEND" not in data[-PNG_TAIL_BYTES:]:  # a file cut short: said here, before libpng prints its own error
+        raise HumanModelError(f"{path}: corrupt PNG (cut short: the file ends before the image's end marker, "
+                              f"{len(data)} bytes); expected a complete {label} PNG")
     try:
         image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     except cv2.error as err:  # e.g. OpenCV's own memory limit

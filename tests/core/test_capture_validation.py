@@ -246,7 +246,7 @@ def test_capture_load_schema_errors(saved, edit, message):
         load_capture(saved)
 
 
-def test_capture_load_missing_and_corrupt_images(saved):
+def test_capture_load_missing_and_corrupt_images(saved, capfd):
     color = (saved / COLOR_FILE).read_bytes()
     (saved / COLOR_FILE).unlink()
     with pytest.raises(HumanModelError, match=f"{COLOR_FILE}: missing; expected a 8-bit RGB PNG"):
@@ -257,6 +257,10 @@ def test_capture_load_missing_and_corrupt_images(saved):
     (saved / COLOR_FILE).write_bytes(color[:60])
     with pytest.raises(HumanModelError, match=f"{COLOR_FILE}: corrupt PNG"):
         load_capture(saved)
+    (saved / COLOR_FILE).write_bytes(color[:len(color) // 2])  # a copy cut short: said without libpng's own line
+    with pytest.raises(HumanModelError, match=f"{COLOR_FILE}: corrupt PNG \\(cut short"):
+        load_capture(saved)
+    assert "libpng" not in capfd.readouterr().err
     flipped = bytearray(color)
     flipped[len(flipped) // 2] ^= 0xFF  # a damaged byte inside the image data (CRC error)
     (saved / COLOR_FILE).write_bytes(bytes(flipped))
