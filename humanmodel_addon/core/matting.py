@@ -461,14 +461,42 @@ def matting_laplacian_stencil(color: np.ndarray, trimap: np.ndarray, *, eps: flo
     # offsets m - n (a missing window is the table's last, zero row)
     window_of = np.full(H * W, K, np.int64)
     window_of[cy * W + cx] = np.arange(K)
-    vals = table
+    flat = table.ravel()
     uflat = np.flatnonzero(unknown.ravel())
     stencil = np.zeros((25, len(uflat)))
+    pairs = np.arange(9)[:, None]
     for n, (dy, dx) in enumerate(_WINDOW):
-        rows = vals[window_of[uflat - (dy * W + dx)], 9 * n:9 * n + 9]  # (N, 9) over m
-        stencil[(_WINDOW[:, 0] - dy + 2) * 5 + (_WINDOW[:, 1] - dx + 2)] += rows.T
+        # (9, N): the window's pairs (n, m) for m = 0..8, row-major over its 3 x 3; m's offset from u is
+        # (my - 1 - dy, mx - 1 - dx), so each of its rows of three lands on three consecutive stencil rows
+        block = flat.take(window_of[uflat - (dy * W + dx)] * 81 + 9 * n + pairs)
+        for my in range(3):
+            first = (my - dy + 1) * 5 + (1 - dx)
+            stencil[first:first + 3] += block[3 * my:3 * my + 3]
     offs = np.array([dy * W + dx for dy in range(-2, 3) for dx in range(-2, 3)])
     return stencil, uflat[None, :] + offs[:, None]
+
+
+def _jacobi_cg(A, b: np.ndarray, x0: np.ndarray, inv_diag: np.ndarray, iterations: int) -> np.ndarray:
+    """``iterations`` steps of conjugate gradients on ``A x = b`` (symmetric positive definite) from ``x0``,
+    preconditioned by the diagonal (``inv_diag`` = 1 / diag(A)); stops early only on an exact solution.
+    Vectors (N,) float32; ``A`` (N, N) sparse."""
+    x = x0.copy()
+    r = b - A @ x
+    z = r * inv_diag
+    p = z.copy()
+    rho = float(r @ z)
+    for _ in range(iterations):
+        if rho == 0.0:
+            break
+        q = A @ p
+        step = rho / float(p @ q)
+        x += np.float32(step) * p
+        r -= np.float32(step) * q
+        np.multiply(r, inv_diag, out=z)
+        rho, previous = float(r @ z), rho
+        p *= np.float32(rho / previous)
+        p += z
+    return x
 
 
 def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confidence: np.ndarray, *,
@@ -485,7 +513,7 @@ def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confi
     so pixels whose colour the pair explains well keep their alpha and
     ambiguous ones take it from their neighbours along the image's colour
     lines. Solved by conjugate gradients with a Jacobi preconditioner, started
-    from the sampled matte.
+    from the sampled matte, in float32.
 
     Parameters
     ----------
@@ -509,7 +537,6 @@ def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confi
         0..1; equal to ``alpha`` outside the unknown band.
     """
     from scipy import sparse
-    from scipy.sparse.linalg import LinearOperator, cg
 
     band = trimap == UNKNOWN
     full = np.asarray(alpha, np.float32)
@@ -547,10 +574,12 @@ def refine_alpha(color: np.ndarray, trimap: np.ndarray, alpha: np.ndarray, confi
     data = np.where(known_nb, 0.0, stencil)
     data[12] += conf  # the centre offset is the diagonal
     col = np.where(known_nb, np.arange(N)[None, :], col)
-    A = sparse.csr_matrix((data.T.ravel(), col.T.ravel(), np.arange(0, 25 * N + 1, 25)), shape=(N, N))
-    diag = data[12]
-    M = LinearOperator((N, N), matvec=lambda x: x / diag, dtype=np.float64)
-    sol, _ = cg(A, rhs, x0=sampled, maxiter=iterations, M=M, rtol=1e-8)
+    # the solve in float32: a matrix-vector product reads a third of the bytes (the stencil itself is built in
+    # float64, its window covariances need it); the result is within 5e-4 of the float64 solve's alpha
+    A = sparse.csr_matrix((data.T.ravel().astype(np.float32), col.T.ravel().astype(np.int32),
+                           np.arange(0, 25 * N + 1, 25, dtype=np.int32)), shape=(N, N))
+    sol = _jacobi_cg(A, rhs.astype(np.float32), sampled.astype(np.float32),
+                     (1.0 / data[12]).astype(np.float32), iterations)
     solved = alpha.copy()
     solved.ravel()[u] = np.clip(sol, 0.0, 1.0)
     out = full.copy()

@@ -263,3 +263,24 @@ def test_silhouette_refine_alpha_sees_only_the_band_and_its_two_pixel_surroundin
     outside = np.ones((60, 70), bool)
     outside[box] = False
     np.testing.assert_array_equal(inside[outside], big_sampled[outside])
+
+
+def test_silhouette_refinement_solver_matches_a_dense_solve():
+    from scipy import sparse
+
+    from humanmodel_addon.core.matting import _jacobi_cg
+
+    rng = np.random.default_rng(8)
+    n = 40
+    m = rng.normal(size=(n, n))
+    dense = m @ m.T + n * np.eye(n)  # symmetric positive definite
+    b = rng.normal(size=n)
+    x = _jacobi_cg(sparse.csr_matrix(dense.astype(np.float32)), b.astype(np.float32), np.zeros(n, np.float32),
+                   (1.0 / np.diag(dense)).astype(np.float32), 60)
+    assert x.dtype == np.float32
+    np.testing.assert_allclose(x, np.linalg.solve(dense, b), atol=1e-4)
+    # an exact start stays put
+    exact = np.linalg.solve(dense, b).astype(np.float32)
+    again = _jacobi_cg(sparse.csr_matrix(dense.astype(np.float32)), (dense @ exact).astype(np.float32), exact,
+                       (1.0 / np.diag(dense)).astype(np.float32), 5)
+    np.testing.assert_allclose(again, exact, atol=1e-5)
