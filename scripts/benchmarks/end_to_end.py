@@ -32,7 +32,6 @@ from __future__ import annotations
 import json
 import os
 import pathlib
-import resource
 import statistics
 import subprocess
 import sys
@@ -97,13 +96,13 @@ def _warm(ctx, people) -> list[dict]:
 
 def _fresh_process(ctx, cache: pathlib.Path, folder: pathlib.Path, env: dict) -> dict:
     """One fresh Python running the pipeline on the capture in ``folder``: wall and CPU seconds and its split."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    before = os.times()   # the children's user and system seconds (0 where the system does not count them)
     t0 = time.perf_counter()
     run = subprocess.run([sys.executable, "-c", _FRESH_SCRIPT, str(ctx.repo_root), str(cache), str(folder)],
                          capture_output=True, text=True, timeout=600, env=env)
     wall = time.perf_counter() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    after = os.times()
+    cpu = (after.children_user - before.children_user) + (after.children_system - before.children_system)
     lines = [ln for ln in run.stdout.splitlines() if ln.startswith("RESULT ")]
     if run.returncode != 0 or not lines:
         return {"error": (run.stderr.strip().splitlines() or ["no output"])[-1]}
