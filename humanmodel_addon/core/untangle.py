@@ -47,12 +47,20 @@ class UntangleParams:
         One-rings added around the bad faces' and edges' vertices to make the patch.
     max_rounds : int
         Patches still bad after smoothing grow by ``rings`` more rings, at most this many times.
+    passes : int
+        Faces still bad after the last round: the stage starts again from the smoothed result with fresh
+        patches of ``rings`` rings around them, at most this many passes in all. (Growing the patches further
+        instead reaches a whole hand, whose displacement the interpolation from the forearm around it cannot
+        give: on the evaluation participant with faces left turned between its left fingers, 12 rounds moved
+        the hand by 26 cm; a second pass of 6 rounds turned 6 of its 8 faces back, moving no vertex by more
+        than 6 mm.)
     """
 
     max_edge_ratio: float = 2.5
     min_edge_ratio: float = 0.1
     rings: int = 2
     max_rounds: int = 6
+    passes: int = 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -240,31 +248,36 @@ def untangle(rest: np.ndarray, deformed: np.ndarray, triangles: np.ndarray, *,
     flipped, ratio = measure(v)
     before = (float(np.nanmax(ratio)), int(flipped.sum()))
     bad = _bad_vertices(flipped, ratio, measure, params, len(v))
-    patch = np.zeros(len(v), bool)
     mapped = np.zeros(len(v), bool)  # loose parts put wholly by one affine map
-    rings = params.rings
-    for _ in range(params.max_rounds):
-        bad &= ~mapped
-        if not bad.any():
+    smoothed = np.zeros(len(v), bool)
+    for _ in range(params.passes):
+        patch = np.zeros(len(v), bool)
+        rings = params.rings
+        for _ in range(params.max_rounds):
+            bad &= ~mapped
+            if not bad.any():
+                break
+            grown = patch | _grow(bad, adjacency, rings)
+            patch = _bordered(grown, adjacency)
+            loose = grown & ~patch & ~mapped
+            if loose.any():  # a loose part wholly bad has no border to interpolate from: one map moves it all
+                v[loose] = _mapped_parts(rest, v, loose, adjacency)
+                mapped |= loose
+            inside = np.flatnonzero(patch)
+            outside = np.flatnonzero(~patch)
+            if len(inside) == 0:
+                break
+            d = v - rest
+            # harmonic displacement on the patch, the displacement around it held: L_pp d_p = -L_pb d_b
+            rows = laplacian[inside]
+            d_p = spla.splu(rows[:, inside].tocsc()).solve(np.asarray(-(rows[:, outside] @ d[outside])))
+            v[inside] = rest[inside] + d_p
+            flipped, ratio = measure(v)
+            bad = _bad_vertices(flipped, ratio, measure, params, len(v))
+            rings += params.rings
+        smoothed |= patch
+        if not (bad & ~mapped).any():
             break
-        grown = patch | _grow(bad, adjacency, rings)
-        patch = _bordered(grown, adjacency)
-        loose = grown & ~patch & ~mapped
-        if loose.any():  # a loose part wholly bad has no border to interpolate from: one map moves it all
-            v[loose] = _mapped_parts(rest, v, loose, adjacency)
-            mapped |= loose
-        inside = np.flatnonzero(patch)
-        outside = np.flatnonzero(~patch)
-        if len(inside) == 0:
-            break
-        d = v - rest
-        # harmonic displacement on the patch, the displacement around it held: L_pp d_p = -L_pb d_b
-        rows = laplacian[inside]
-        d_p = spla.splu(rows[:, inside].tocsc()).solve(np.asarray(-(rows[:, outside] @ d[outside])))
-        v[inside] = rest[inside] + d_p
-        flipped, ratio = measure(v)
-        bad = _bad_vertices(flipped, ratio, measure, params, len(v))
-        rings += params.rings
-    return Untangled(vertices=v, smoothed=np.flatnonzero(patch | mapped), flipped_before=before[1],
+    return Untangled(vertices=v, smoothed=np.flatnonzero(smoothed | mapped), flipped_before=before[1],
                      flipped_after=int(flipped.sum()), edge_ratio_before=before[0],
                      edge_ratio_after=float(np.nanmax(ratio)))

@@ -101,3 +101,17 @@ def test_a_loose_vertex_after_the_faces_is_carried_through():
     assert out.vertices.shape == v.shape
     np.testing.assert_array_equal(out.vertices[-1], spiked[-1])
     assert out.edge_ratio_after < out.edge_ratio_before
+
+
+def test_faces_left_bad_by_the_last_round_get_a_fresh_pass():
+    v, t = _sphere()
+    dented = v.copy()
+    cap = v[:, 2] > 0.05
+    dented[cap, 2] = 0.05 - 2.7 * (v[cap, 2] - 0.05)  # the top cap pushed through the sphere
+    assert regularity(v, dented, t)[1] > 50
+    one = untangle(v, dented, t, params=UntangleParams(max_rounds=1, passes=1))
+    two = untangle(v, dented, t, params=UntangleParams(max_rounds=1, passes=2))
+    assert one.flipped_after > 50 and two.flipped_after == 0
+    assert set(one.smoothed) <= set(two.smoothed)
+    far = np.setdiff1d(np.arange(len(v)), two.smoothed)
+    np.testing.assert_array_equal(two.vertices[far], dented[far])  # still only the patches move
