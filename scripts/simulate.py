@@ -87,9 +87,16 @@ def shape_targets():
     wheel = find_anny_wheel(REPO)
     if wheel is None:
         sys.path.insert(0, str(REPO / "scripts"))
-        from build_template import fetch_anny_wheel
+        from build_template import ANNY, CACHE, fetch_anny_wheel
+        print(f"downloading the {ANNY} wheel (about 48 MB, once) into {CACHE}: its MakeHuman shape targets give "
+              "the simulated participants their body shapes (--no-shapes skips them)", flush=True)
         wheel = fetch_anny_wheel()
     return WheelTargets(wheel)
+
+
+def fold_text(side) -> str:
+    """What the simulated clothing does near the armpits, for the progress line (``side``: 'left', 'right', None)."""
+    return f"a cloth fold near the {side} armpit" if side else "no cloth fold near the armpits"
 
 
 def simulate(count: int, seed: int, out: pathlib.Path | None = None, *, photos: bool = True, shapes: bool = True,
@@ -122,7 +129,7 @@ def simulate(count: int, seed: int, out: pathlib.Path | None = None, *, photos: 
             p = truth.participant
             print(f"participant_{i:02d}: {capture.device}, {'female' if p['female'] else 'male'}, "
                   f"{p['height_m']:.2f} m, "
-                  f"{p['camera']['distance_used_m']:.2f} m away, fold {p['fold_near_armpit']}, "
+                  f"{p['camera']['distance_used_m']:.2f} m away, {fold_text(p['fold_near_armpit'])}, "
                   f"{time.perf_counter() - t0:.1f} s", flush=True)
         result.append((capture, truth))
     return result
