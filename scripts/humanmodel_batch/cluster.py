@@ -162,7 +162,8 @@ def dask_client(*, scheduler: str | None = None, workers: int = 2):
                                       "(start one with `dask scheduler`, see the README)") from None
         else:
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                                   silence_logs=logging.CRITICAL, env={"PYTHONPATH": _worker_pythonpath()})
+                                   silence_logs=logging.CRITICAL, env={"PYTHONPATH": _worker_pythonpath()},
+                                   preload=["humanmodel_batch.worker_setup"])  # Ctrl-C: the client's
             client = Client(cluster)
         try:
             if not client.scheduler_info().get("workers"):
@@ -306,13 +307,14 @@ class ProgressBar:
     def render(self) -> str:
         finished = self.done + self.failed
         remaining = self.total - finished
-        elapsed = max(self.clock() - self.t0, 1e-9)
-        rate = finished / elapsed
-        left = remaining / rate if finished else None
         filled = int(self.width * finished / self.total) if self.total else self.width
         bar = "#" * filled + "-" * (self.width - filled)
-        return (f"[batch] [{bar}] {finished}/{self.total}: {self.done} done, {self.failed} failed, "
-                f"{remaining} remaining; {rate * 60:.1f} captures/min, {_duration(left)} left")
+        line = (f"[batch] [{bar}] {finished}/{self.total}: {self.done} done, {self.failed} failed, "
+                f"{remaining} remaining")
+        if not self.done:
+            return line  # a rate needs a modelled capture (a failure takes no time to speak of)
+        rate = self.done / max(self.clock() - self.t0, 1e-9)
+        return line + f"; {rate * 60:.1f} captures/min" + (f", {_duration(remaining / rate)} left" if remaining else "")
 
     def message(self, text: str) -> None:
         """A line above the bar."""

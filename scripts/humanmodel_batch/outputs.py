@@ -219,6 +219,90 @@ def assign_folders(captures: list, out: pathlib.Path) -> list:
     return folders
 
 
+#: The files a modelled capture's folder can hold besides the marker (every export and stage image).
+OUTPUT_FILES = ("model.blend", "model.glb", "model.fbx", "texture.png", "metrics.json", "report.html",
+                "trimap.png", "alpha.png", "contour.png", "matches.png")
+
+
+def is_capture_folder(folder: pathlib.Path) -> bool:
+    """True when ``folder`` holds a capture of a format the batch reads (``capture_formats.detect_format``)."""
+    from humanmodel_addon.core.capture_formats import detect_format
+
+    try:
+        return pathlib.Path(folder).is_dir() and bool(detect_format(pathlib.Path(folder)))
+    except (HumanModelError, OSError):
+        return False
+
+
+def _ours(entry: os.DirEntry, *, top: bool) -> bool:
+    """True for an entry a HumanModel batch writes into ``OUT`` (``top``) or a capture's folder in it.
+
+    Hidden names (the temporary names of an atomic write, a file manager's own files) count as ours: they hold
+    nothing of the user's that the batch could overwrite.
+    """
+    name = entry.name
+    if name.startswith(".") or name in OUTPUT_FILES or name == MARKER or (top and name in RESULTS_FILES):
+        return True
+    if top and entry.is_dir(follow_symlinks=False):  # a capture's folder of a batch of several
+        return not foreign_entries(pathlib.Path(entry.path), top=False)
+    return False
+
+
+def foreign_entries(folder: pathlib.Path, *, top: bool = True) -> list:
+    """The names in ``folder`` that no HumanModel batch wrote (sorted); [] for a previous batch's output."""
+    folder = pathlib.Path(folder)
+    if (folder / MARKER).is_file():
+        return []
+    with os.scandir(folder) as it:
+        return sorted(e.name for e in it if not _ours(e, top=top))
+
+
+def check_out_folder(out: pathlib.Path, captures) -> None:
+    """Refuse, before any work, an ``--out`` the batch must not write into.
+
+    Refused: a file; a capture folder (one of ``captures`` or any other) or a folder inside one, since the
+    outputs would land among the capture's own files; and a folder that already holds files of the user's
+    (anything but a previous batch's output, which a rerun resumes). Refusing rather than warning: the outputs'
+    names (``model.blend``, ``texture.png``, ``report.html``, ...) are common ones, a warning scrolls past while
+    the files are already written among the user's, and a new folder costs the user nothing.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        The absolute output folder (it may not exist yet).
+    captures : iterable of pathlib.Path
+        The resolved capture folders of the run.
+
+    Raises
+    ------
+    OutputError
+        With what was wrong and what to give instead.
+    """
+    out = pathlib.Path(out)
+    if os.path.lexists(out) and not out.is_dir():
+        raise OutputError(f"--out {out} is a file; --out takes a folder (a new one, or the --out of a previous "
+                          "batch to resume it)")
+    real = out.resolve()
+    for cap in captures:
+        cap = pathlib.Path(cap)
+        if real == cap or cap in real.parents:
+            raise OutputError(f"--out {out} is {'the capture folder' if real == cap else 'inside the capture'} "
+                              f"{cap}: the batch never writes into a capture; give a folder outside it (for "
+                              f"example {cap.parent / (cap.name + '-model')})")
+    for folder in (real, *real.parents):
+        if is_capture_folder(folder):
+            raise OutputError(f"--out {out} is {'a capture folder' if folder == real else 'inside the capture'} "
+                              f"{'' if folder == real else str(folder) + ' '}(it holds a capture's files): the batch "
+                              "never writes into a capture; give a folder outside it")
+    if out.is_dir():
+        foreign = foreign_entries(out)
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise OutputError(f"--out {out} already holds files that are not a HumanModel batch's ({shown}); the "
+                              "batch would write its model.blend, texture.png, report.html, ... among them: give a "
+                              "new or empty folder, or the --out of a previous batch to resume it")
+
+
 def check_destination(final: pathlib.Path, names) -> None:
     """Refuse, before anything changes, a final folder the files ``names`` cannot be moved into.
 

@@ -432,6 +432,25 @@ def noteworthy(console: list) -> list:
     return out
 
 
+def plain_line(line: str) -> str:
+    """A noteworthy Blender line as the batch's terminal shows it: what it means for the user where that is known
+    (:data:`PLAIN_LINES`), else ``Blender: <line>``. Blender's own line stays in ``blender_log``."""
+    for pattern, meaning in PLAIN_LINES:
+        if pattern.search(line):
+            return meaning
+    return f"Blender: {line}"
+
+
+#: Blender lines whose plain meaning the terminal shows instead: (pattern, meaning).
+PLAIN_LINES = (
+    # glTF 2.0 viewers read 4 joint influences per vertex (JOINTS_0/WEIGHTS_0); the exporter keeps the 4
+    # strongest and renormalises them. A body's blended bones (shoulders, hips) have more.
+    (re.compile(r"more than 4 joint vertex influences", re.IGNORECASE),
+     "note: model.glb keeps each vertex's 4 strongest bone weights (scaled to sum to 1), as glTF viewers expect; "
+     "model.blend (and model.fbx) keep them all"),
+)
+
+
 #: The glTF exporter's report, when it is loaded, that a compression library it offers is missing (the ``bpy``
 #: wheel ships neither Draco's nor MeshOptimizer's): an "ERROR" line about options the batch does not use, the
 #: .glb is written in full. Left out of :func:`noteworthy`, kept in ``blender_log``.

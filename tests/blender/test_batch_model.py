@@ -174,6 +174,38 @@ def test_glb_reimports_with_armature_and_weights(cluster_run, scene):
     assert weighted == len(body.data.vertices)
 
 
+def test_ctrl_c_on_the_cluster_reports_every_finished_capture_without_tracebacks(six, tmp_path):
+    """SIGINT to the batch's whole process group (a terminal's Ctrl-C) once the first capture is reported: the
+    workers leave it to the client, which reports and tables every capture with a completion marker, exit 130."""
+    out = tmp_path / "out"
+    cmd = [sys.executable, str(BATCH), "--out", str(out), "--workers", "2", *FAST]
+    for c in six[2:5]:
+        cmd += ["--capture", str(c)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=_env(), cwd=REPO,
+                            start_new_session=True)
+    lines = []
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            if ": modelled in " in line and proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGINT)
+                break
+        lines += proc.stdout.readlines()
+        proc.wait(timeout=300)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    log = "".join(lines)
+    assert proc.returncode == 130, log[-3000:]
+    assert "Traceback" not in log and "KeyboardInterrupt" not in log and "leaked" not in log, log[-3000:]
+    assert "interrupted: the captures already modelled are kept" in log
+    finished = sorted(m.parent.name for m in out.glob(f"*/{MARKER}"))
+    assert finished, log[-3000:]
+    table = (out / "results.csv").read_text()
+    for name in finished:
+        assert f"{name}: modelled in " in log and f"{out / name}," in table
+
+
 # --------------------------------------------------------------------------------------------------
 # crash safety (#21), in this process with faults injected
 
