@@ -294,6 +294,11 @@ def check_out_folder(out: pathlib.Path, captures) -> None:
             raise OutputError(f"--out {out} is {'a capture folder' if folder == real else 'inside the capture'} "
                               f"{'' if folder == real else str(folder) + ' '}(it holds a capture's files): the batch "
                               "never writes into a capture; give a folder outside it")
+    inside = [cap for cap in captures if real in pathlib.Path(cap).parents]
+    if inside:
+        raise OutputError(f"--out {out} holds the capture {inside[0]}: the batch would write its folders beside "
+                          "the captures, and a capture's own folder could become an output; give a folder of its "
+                          "own (new or empty) for the outputs")
     if out.is_dir():
         foreign = foreign_entries(out)
         if foreign:

@@ -45,6 +45,8 @@ def test_out_in_the_shipped_sample_or_inside_any_capture_is_refused(capture, tmp
     other = pathlib.Path(shutil.copytree(SAMPLE_CAPTURE, tmp_path / "other"))
     code, out = run(capsys, "--capture", str(capture), "--out", str(other / "out"))  # a capture not in this run
     assert code == 2 and f"inside the capture {other}" in out and not (other / "out").exists()
+    code, out = run(capsys, "--capture", str(capture), "--out", str(tmp_path))  # the folder holding the capture
+    assert code == 2 and f"holds the capture {capture}" in out
 
 
 def test_a_folder_of_the_users_own_files_is_refused_and_a_previous_output_is_resumed(capture, tmp_path, capsys):
