@@ -108,6 +108,13 @@ def test_cluster_writes_the_five_and_reports_the_corrupt_one(cluster_run, six):
     failures = [line for line in log.splitlines() if "FAILED" in line]
     assert len(failures) == 1 and "p5" in failures[0] and "color.png" in failures[0], failures
     assert "5 modelled, 0 skipped (already done), 1 failed, of 6 captures" in log
+    # the glTF exporter's weights line said plainly, once; Blender's own line kept in the table
+    assert log.count("model.glb keeps each vertex's 4 strongest bone weights") == 1 and "Blender: WARNING" not in log
+    results = json.loads((out / "results.json").read_text())
+    assert any("more than 4 joint vertex influences" in line for r in results["captures"]
+               for line in r.get("blender_log") or [])
+    assert results["summary"]["ran_on"] == "a local Dask cluster of 2 worker processes"
+    assert results["summary"]["workers"] == 2
     folders = {"p1": six[0], "p1-2": six[1], "p1-2-2": six[2], "p3": six[3], "p4": six[4]}
     for name, cap in folders.items():
         d = out / name
@@ -247,6 +254,8 @@ def test_a_finished_capture_is_skipped_and_overwrite_redoes_it(modelled, sims, t
     before = snapshot(out)
     code, log = _main(capsys, "--capture", str(sims[0]), "--out", str(out))
     assert code == 0 and "0 modelled, 1 skipped (already done), 0 failed" in log
+    summary = json.loads((out / "results.json").read_text())["summary"]
+    assert summary["ran_on"] is None and summary["workers"] == 0  # nothing ran
     assert {k: v for k, v in snapshot(out).items() if not k.startswith("results.")} == \
         {k: v for k, v in before.items() if not k.startswith("results.")}
 
@@ -350,6 +359,8 @@ def test_keep_template_size_writes_the_template_size_and_says_so(modelled, sims,
     out = tmp_path / "out"
     code, _ = _main(capsys, "--capture", str(sims[1]), "--out", str(out), "--keep-template-size")
     assert code == 0
+    summary = json.loads((out / "results.json").read_text())["summary"]
+    assert summary["ran_on"] == "this process" and summary["workers"] == 0
     real = json.loads((modelled / "metrics.json").read_text())
     kept = json.loads((out / "metrics.json").read_text())
     assert real["scale"] == real["real_scale"] != 1.0 and not real["keep_template_size"]
