@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Callable, Generator, Optional
 import numpy as np
 
 from .anchors import Anchors, anchors_for
+from .blas_threads import one_blas_thread
 from .capture import Capture, rescale_pixels
 from .errors import HumanModelError
 from .mean_value import Encoding
@@ -312,7 +313,17 @@ def run_steps(capture: Capture, prepared: PreparedTemplate | Callable[[], Prepar
         of ``capture`` (scaled with it to the working resolution).
     texture : bool
         Run the texture stage.
+
+    The stages run with one BLAS thread (:func:`blas_threads.one_blas_thread`: faster on this work).
     """
+    with one_blas_thread():
+        return (yield from _run_stages(capture, prepared, params=params, contour=contour, texture=texture))
+
+
+def _run_stages(capture: Capture, prepared: PreparedTemplate | Callable[[], PreparedTemplate], *,
+                params: PipelineParams, contour: np.ndarray | None,
+                texture: bool) -> Generator[Progress, None, PipelineResult]:
+    """:func:`run_steps`' stages (same arguments)."""
     timings: dict[str, float] = {}
     warnings: list[str] = []
     n = len(STAGES)
