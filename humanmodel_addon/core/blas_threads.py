@@ -52,9 +52,9 @@ def loaded_openblas_paths(maps: str | None = None) -> list[str]:
             return []
     out = []
     for line in maps.splitlines():
-        path = line.split(maxsplit=5)[-1] if len(line.split(maxsplit=5)) == 6 else ""
-        if "openblas" in pathlib.Path(path).name.lower() and path not in out:
-            out.append(path)
+        fields = line.split(maxsplit=5)  # address, perms, offset, device, inode[, path]
+        if len(fields) == 6 and "openblas" in pathlib.Path(fields[5]).name.lower() and fields[5] not in out:
+            out.append(fields[5])
     return out
 
 
